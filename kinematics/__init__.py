@@ -1,0 +1,40 @@
+"""Kinematics for jaxmocap: rotations, rigid transforms, kinematic trees and the body models.
+
+Notation: rotation matrices ``R`` are ``(..., 3, 3)``, quaternions are ``(w, x, y, z)``, rigid
+transforms are 4x4 homogeneous matrices, axis-angle vectors are ``angle * unit_axis``. Lengths in
+metres, angles in radians. Everything broadcasts over leading ``*batch`` axes and is jittable,
+vmappable and differentiable with finite gradients at singular poses.
+"""
+
+from ._rotations import (
+    angle_between as angle_between,
+    axis_angle_from_axis as axis_angle_from_axis,
+    axis_angle_to_matrix as axis_angle_to_matrix,
+    axis_angle_to_quaternion as axis_angle_to_quaternion,
+    elementary_rotation as elementary_rotation,
+    euler_to_matrix as euler_to_matrix,
+    matrix_to_axis_angle as matrix_to_axis_angle,
+    matrix_to_euler as matrix_to_euler,
+    matrix_to_quaternion as matrix_to_quaternion,
+    normalize as normalize,
+    quaternion_conjugate as quaternion_conjugate,
+    quaternion_exp as quaternion_exp,
+    quaternion_log as quaternion_log,
+    quaternion_multiply as quaternion_multiply,
+    quaternion_to_axis_angle as quaternion_to_axis_angle,
+    quaternion_to_matrix as quaternion_to_matrix,
+    rotate_about_axis as rotate_about_axis,
+    rotation_about_axis as rotation_about_axis,
+    rotation_between_vectors as rotation_between_vectors,
+    safe_arccos as safe_arccos,
+    safe_norm as safe_norm,
+    safe_sqrt as safe_sqrt,
+    signed_angle as signed_angle,
+    skew as skew,
+)
+from ._transforms import (
+    invert_transform as invert_transform,
+    make_transform as make_transform,
+    transform_points as transform_points,
+    translation_transform as translation_transform,
+)
