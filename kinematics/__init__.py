@@ -38,3 +38,14 @@ from ._transforms import (
     transform_points as transform_points,
     translation_transform as translation_transform,
 )
+from ._tree import (
+    JOINT_TYPES as JOINT_TYPES,
+    KinematicTree as KinematicTree,
+    clamp_to_limits as clamp_to_limits,
+    forward_kinematics as forward_kinematics,
+    frame_poses as frame_poses,
+    frame_positions as frame_positions,
+    jacobian as jacobian,
+    within_limits as within_limits,
+)
+from ._urdf import rpy_to_matrix as rpy_to_matrix, tree_from_urdf as tree_from_urdf
