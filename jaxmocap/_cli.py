@@ -1,2 +1,78 @@
-def main():
-    print("hi")
+"""The ``jaxmocap`` command: ``jaxmocap demo``, ``jaxmocap render``, ... (see ``--help``).
+
+Every subcommand validates its input up front; a bad input ends in one clear line on stderr and
+exit status 2, never a traceback from deep inside JAX. Outputs never overwrite inputs, and an
+existing output folder is refused unless ``--force`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+
+# Measured on these CPUs (DESIGN.md): XLA's Eigen thread pool makes small fused kernels 3-12x
+# slower. Set before JAX is imported; a user's own XLA_FLAGS win.
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+
+
+class UserError(Exception):
+    """A problem with what the user gave us; printed as one line, exit status 2."""
+
+
+def _add_demo(sub):
+    p = sub.add_parser(
+        "demo",
+        help="run the whole pipeline on built-in data and write a results folder",
+        description="Run every stage that jaxmocap has on built-in data (no input files needed) "
+        "and write the results, figures and a summary.json to --out.",
+    )
+    p.add_argument("--out", default="jaxmocap_demo", help="output folder (default: %(default)s)")
+    p.add_argument("--quick", action="store_true", help="a shorter run (under a minute)")
+    p.add_argument("--force", action="store_true", help="write into an existing output folder")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
+    p.set_defaults(func=_run_demo)
+
+
+def _run_demo(args) -> int:
+    from ._demo import run_demo
+
+    return run_demo(out=args.out, quick=args.quick, force=args.force, seed=args.seed)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="jaxmocap",
+        description="Stereo markerless upper-body motion capture, Master Motor Map retargeting "
+        "onto ARMAR-IIIb and DMP reaching, in JAX.",
+    )
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"jaxmocap {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    _add_demo(sub)
+    from . import _commands
+
+    _commands.add_commands(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except (UserError, FileNotFoundError, FileExistsError, ValueError) as e:
+        print(f"jaxmocap {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"jaxmocap {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

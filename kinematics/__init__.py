@@ -49,3 +49,29 @@ from ._tree import (
     within_limits as within_limits,
 )
 from ._urdf import rpy_to_matrix as rpy_to_matrix, tree_from_urdf as tree_from_urdf
+from ._arm_ik import (
+    ALPHA_BOUNDS_LEFT as ALPHA_BOUNDS_LEFT,
+    ALPHA_BOUNDS_RIGHT as ALPHA_BOUNDS_RIGHT,
+    PAPER_ALPHA_BOUNDS_LEFT as PAPER_ALPHA_BOUNDS_LEFT,
+    PAPER_ALPHA_BOUNDS_RIGHT as PAPER_ALPHA_BOUNDS_RIGHT,
+    PAPER_FRAME_ALPHA_SHIFT as PAPER_FRAME_ALPHA_SHIFT,
+    REACH_FRACTION as REACH_FRACTION,
+    alpha_bounds as alpha_bounds,
+    arm_alpha_from_elbow as arm_alpha_from_elbow,
+    arm_inverse_kinematics as arm_inverse_kinematics,
+    arm_inverse_kinematics_from_elbow as arm_inverse_kinematics_from_elbow,
+)
+from ._human_model import (
+    BASE_EULER_ORDER as BASE_EULER_ORDER,
+    POINT_NAMES as POINT_NAMES,
+    HumanBodyDimensions as HumanBodyDimensions,
+    UpperBodyPose as UpperBodyPose,
+    arm_contour_points as arm_contour_points,
+    arm_forward_kinematics as arm_forward_kinematics,
+    base_rotation as base_rotation,
+    clamp_shoulder_offsets as clamp_shoulder_offsets,
+    shoulder_positions as shoulder_positions,
+    sphere_contour as sphere_contour,
+    truncated_cone_contour as truncated_cone_contour,
+    upper_body_points as upper_body_points,
+)

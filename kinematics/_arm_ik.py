@@ -7,7 +7,7 @@ and the elbow angle ``theta4 = gamma - pi <= 0`` that put the elbow there and th
 frame and the forward kinematics are those of :mod:`kinematics._human_model` (x = the subject's
 left, y = down, z = the subject's back; arm hanging along +y at zero rotation).
 
-The steps as printed, with the lead's reading of two of them:
+The steps are implemented as printed, read as follows:
 
 * step 8 uses ``sign(c_z)`` with ``sign(0) = +1`` (so that ``|u2| = |c|`` also for ``c_z = 0``);
 * step 10's axis, printed ``(c, 1, 0)^T``, is an OCR error for ``(0, 1, 0)^T``;
@@ -19,7 +19,15 @@ The steps as printed, with the lead's reading of two of them:
   consistent with beta and the hand lands on the target to rounding error;
 * ``Angle(u1, u2, axis)`` is the signed angle turning u1 to u2 about ``axis``
   (:func:`kinematics.signed_angle`) and ``Rotate(v, axis, angle)`` is
-  :func:`kinematics.rotate_about_axis`.
+  :func:`kinematics.rotate_about_axis`;
+* step 11 rotates about ``c / |c|`` (``+y`` when the hand is at the shoulder and ``a = b``), and
+  step 17's rotation is evaluated in the closed form ``I + K + K^2 / (1 + cos)`` of the same
+  axis-angle rotation, which keeps exact, finite derivatives where the upper arm hangs straight
+  down (``u1 x u2 = 0``).
+
+Clamps, arccos and all angles have finite gradients everywhere (``safe_arccos``, ``safe_sqrt``,
+double ``where``); at the degenerate points (fully folded or straight arm, hand on the y axis)
+they are the one-sided or zero values of those helpers.
 
 The meaning of alpha. ``alpha = 0`` is the reference ``n0`` of steps 7-10: the vector
 ``(0, 0, -a sin(beta))`` carried along by the two rotations (about x into the sagittal plane, then
@@ -31,7 +39,7 @@ the elbow laterally (+x), ``alpha = +pi/2`` medially (towards the body).
 The paper's bounds (left ``[-0.2, pi]``, right ``[-pi, 0.2]``) are human-like only in a frame
 whose ``-z`` is posterior: x = the subject's RIGHT, y = down, z = front, which is this frame
 turned by pi about y. Algorithm 2 run in that frame with ``alpha`` places the elbow at exactly the
-physical point that it reaches here with ``alpha + pi`` (tested to 1e-15), so the bounds that
+physical point that it reaches here with ``alpha + pi`` (tested), so the bounds that
 keep the paper's arcs are the printed ones plus pi: :data:`ALPHA_BOUNDS_LEFT` ``[-pi - 0.2, 0]``
 and :data:`ALPHA_BOUNDS_RIGHT` ``[0, pi + 0.2]`` (each arc runs from the elbow behind the arm,
 0.2 rad past it towards the body, through the lateral side, to the front). The printed values are
@@ -201,6 +209,16 @@ def arm_inverse_kinematics(
     return _angles(_circle(c, a, b, reach_fraction), a, b, alpha)
 
 
+def _from_elbow(rb: Array, s: Array, e: Array, h: Array) -> tuple[Array, _Circle, Array, Array]:
+    """alpha (the angle about c from n0 to the elbow's offset from the axis), circle, a, b."""
+    a, b = safe_norm(e - s), safe_norm(h - e)
+    a = eqx.error_if(a, (a <= 0) | (b <= 0), "the elbow coincides with the shoulder or the hand")
+    circle = _circle(rb.T @ (h - s), a, b, None)
+    ev = rb.T @ (e - s)
+    n_target = ev - jnp.dot(ev, circle.direction) * circle.direction
+    return signed_angle(circle.n0, n_target, circle.direction), circle, a, b
+
+
 def arm_alpha_from_elbow(
     R_b: Float[ArrayLike, "3 3"],
     s: Float[ArrayLike, " 3"],
@@ -216,11 +234,7 @@ def arm_alpha_from_elbow(
     """
     rb, s, e, h = (jnp.asarray(x) for x in (R_b, s, elbow, h))
     _check_inputs("arm_alpha_from_elbow", R_b=rb, s=s, elbow=e, h=h)
-    a, b = safe_norm(e - s), safe_norm(h - e)
-    circle = _circle(rb.T @ (h - s), a, b, None)
-    ev = rb.T @ (e - s)
-    n_target = ev - jnp.dot(ev, circle.direction) * circle.direction
-    return signed_angle(circle.n0, n_target, circle.direction)
+    return _from_elbow(rb, s, e, h)[0]
 
 
 def arm_inverse_kinematics_from_elbow(
@@ -234,13 +248,9 @@ def arm_inverse_kinematics_from_elbow(
     Algorithm 2 with ``a = |elbow - s|``, ``b = |h - elbow|`` and alpha from
     :func:`arm_alpha_from_elbow`, without the clamp of steps 2-3 (the triangle of three measured
     points is always feasible). ``arm_forward_kinematics(s, R_b, theta, a, b)`` returns ``elbow``
-    and ``h``. ``elbow = s`` or ``elbow = h`` (a zero length) has no solution.
+    and ``h``. ``elbow = s`` or ``elbow = h`` (a zero length) raises an error.
     """
     rb, s, e, h = (jnp.asarray(x) for x in (R_b, s, elbow, h))
     _check_inputs("arm_inverse_kinematics_from_elbow", R_b=rb, s=s, elbow=e, h=h)
-    a, b = safe_norm(e - s), safe_norm(h - e)
-    circle = _circle(rb.T @ (h - s), a, b, None)
-    ev = rb.T @ (e - s)
-    n_target = ev - jnp.dot(ev, circle.direction) * circle.direction
-    alpha = signed_angle(circle.n0, n_target, circle.direction)
+    alpha, circle, a, b = _from_elbow(rb, s, e, h)
     return _angles(circle, a, b, alpha)

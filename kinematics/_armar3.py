@@ -35,19 +35,41 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from ._tree import KinematicTree, frame_poses
-
+from ._urdf import tree_from_urdf
 
 # jitted once here: eager FK of an unrolled tree dispatches thousands of small operations
 _frame_poses = jax.jit(frame_poses, static_argnums=2)
-from ._urdf import tree_from_urdf
-
 
 ARMAR3B_URDF = pathlib.Path(__file__).resolve().parent / "models" / "armar3b.urdf"
 
 TORSO_JOINTS = ("Hip_Pitch", "Hip_Roll", "Hip_Yaw")
-HEAD_JOINTS = ("Neck_1_Pitch", "Neck_2_Roll", "Neck_3_Yaw", "Head_Tilt", "Cameras", "Eye_Left", "Eye_Right")
-LEFT_ARM_JOINTS = ("Shoulder_1_L", "Shoulder_2_L", "Upperarm_L", "Elbow_L", "Underarm_L", "Wrist_1_L", "Wrist_2_L")
-RIGHT_ARM_JOINTS = ("Shoulder_1_R", "Shoulder_2_R", "Upperarm_R", "Elbow_R", "Underarm_R", "Wrist_1_R", "Wrist_2_R")
+HEAD_JOINTS = (
+    "Neck_1_Pitch",
+    "Neck_2_Roll",
+    "Neck_3_Yaw",
+    "Head_Tilt",
+    "Cameras",
+    "Eye_Left",
+    "Eye_Right",
+)
+LEFT_ARM_JOINTS = (
+    "Shoulder_1_L",
+    "Shoulder_2_L",
+    "Upperarm_L",
+    "Elbow_L",
+    "Underarm_L",
+    "Wrist_1_L",
+    "Wrist_2_L",
+)
+RIGHT_ARM_JOINTS = (
+    "Shoulder_1_R",
+    "Shoulder_2_R",
+    "Upperarm_R",
+    "Elbow_R",
+    "Underarm_R",
+    "Wrist_1_R",
+    "Wrist_2_R",
+)
 CAMERA_FRAMES = ("LeftWideCamera", "RightWideCamera")
 SIMOX_CAMERA_FRAMES = ("EyeLeftCamera", "EyeRightCamera")
 TCP_FRAMES = ("TCP_L", "TCP_R")
@@ -76,11 +98,13 @@ class Armar3b(eqx.Module):
 
     @classmethod
     def from_tree(cls, tree: KinematicTree) -> Armar3b:
-        """Wrap a tree that has the ARMAR-IIIb joint and frame names (raises ValueError otherwise)."""
+        """Wrap a tree with the ARMAR-IIIb joint and frame names (ValueError otherwise)."""
         for f in (*CAMERA_FRAMES, *TCP_FRAMES, BASE_FRAME):
             tree.frame_index(f)
-        groups = [tuple(tree.joint_index(n) for n in names)
-                  for names in (TORSO_JOINTS, HEAD_JOINTS, LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS)]  # fmt: skip
+        groups = [
+            tuple(tree.joint_index(n) for n in names)
+            for names in (TORSO_JOINTS, HEAD_JOINTS, LEFT_ARM_JOINTS, RIGHT_ARM_JOINTS)
+        ]
         return cls(tree, *groups)
 
     @property
@@ -90,7 +114,9 @@ class Armar3b(eqx.Module):
     def group(self, name: str) -> tuple[int, ...]:
         """Joint indices of the group ``torso``, ``head``, ``left_arm`` or ``right_arm``."""
         if name not in ("torso", "head", "left_arm", "right_arm"):
-            raise ValueError(f"unknown ARMAR-IIIb joint group {name!r}; use torso, head, left_arm, right_arm")
+            raise ValueError(
+                f"unknown ARMAR-IIIb joint group {name!r}; use torso, head, left_arm, right_arm"
+            )
         return getattr(self, name)
 
     def tcp_poses(self, q: Float[ArrayLike, "*batch 24"]) -> Float[Array, "*batch 2 4 4"]:
@@ -117,7 +143,7 @@ def armar3b(dtype=None) -> Armar3b:
             float32.
 
     Returns:
-        An :class:`Armar3b` (tree with 57 frames and 24 joints, joint groups, camera and TCP frames).
+        An :class:`Armar3b`: tree (57 frames, 24 joints), joint groups, camera and TCP frames.
     """
     if dtype is None:
         dtype = jnp.float64 if jax.config.read("jax_enable_x64") else jnp.float32

@@ -17,9 +17,10 @@ the Simox sources (``BaseIO.cpp``, ``RobotIO.cpp``, ``RobotNodeRevolute.cpp``,
   ``degree``/``deg``; ``<RollPitchYaw>`` must name its angle unit (Simox throws otherwise).
 * ``<Joint type="revolute|prismatic|fixed">``: the node's world pose is
   ``parentPose * localTransformation * AngleAxis(q + offset, axis)`` (revolute, ``<Axis>`` default
-  local z, normalised) or ``parentPose * localTransformation * Translation((q + offset) * direction)``
-  (prismatic, ``<TranslationDirection>`` required, *not* normalised by Simox, so it must be a unit
-  vector here). ``offset`` is folded into the fixed origin, so ``q`` keeps Simox's meaning.
+  local z, normalised) or
+  ``parentPose * localTransformation * Translation((q + offset) * direction)`` (prismatic,
+  ``<TranslationDirection>`` required, *not* normalised by Simox, so it must be a unit vector
+  here). ``offset`` is folded into the fixed origin, so ``q`` keeps Simox's meaning.
 * ``<Limits lo hi unit>`` must name its unit (degree/radian for revolute, mm/m for prismatic);
   ``limitless="true"`` makes a revolute joint unlimited. Without ``<Limits>`` Simox uses
   [-pi, pi] (for prismatic joints [-pi, pi] millimetres, kept here for fidelity).
@@ -44,14 +45,31 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._tree import KinematicTree
-
+from ._urdf import rpy_to_matrix
+from ._urdf_writer import axis_angle_matrix, matrix_to_rpy
 
 _ANGLE_UNITS = {"radian": 1.0, "rad": 1.0, "degree": math.pi / 180.0, "deg": math.pi / 180.0}
 _LENGTH_UNITS = {"mm": 1000.0, "millimeter": 1000.0, "m": 1.0, "meter": 1.0}  # divisors to metres
-_TIME_UNITS = {"s": 1.0, "sec": 1.0, "second": 1.0, "min": 60.0, "minute": 60.0, "h": 3600.0, "hour": 3600.0}
+_TIME_UNITS = {
+    "s": 1.0,
+    "sec": 1.0,
+    "second": 1.0,
+    "min": 60.0,
+    "minute": 60.0,
+    "h": 3600.0,
+    "hour": 3600.0,
+}
 _WEIGHT_UNITS = {"g", "gram", "kg", "kilogram", "t", "ton"}
-_ROBOT_NODE_TAGS = {"visualization", "collisionmodel", "child", "childfromrobot", "joint", "physics",
-                    "transform", "sensor"}  # fmt: skip
+_ROBOT_NODE_TAGS = {
+    "visualization",
+    "collisionmodel",
+    "child",
+    "childfromrobot",
+    "joint",
+    "physics",
+    "transform",
+    "sensor",
+}
 _ORTHONORMAL_TOL = 1e-3  # a Matrix3x3/4x4 further than this from a rotation is an error
 
 
@@ -112,7 +130,12 @@ def _all_units(el: ET.Element) -> list[str]:
 
 
 def _check_known_unit(u: str, el: ET.Element, where: str) -> None:
-    if u not in _ANGLE_UNITS and u not in _LENGTH_UNITS and u not in _TIME_UNITS and u not in _WEIGHT_UNITS:
+    if (
+        u not in _ANGLE_UNITS
+        and u not in _LENGTH_UNITS
+        and u not in _TIME_UNITS
+        and u not in _WEIGHT_UNITS
+    ):
         raise ValueError(f"{where}: <{el.tag}> has an unknown unit {u!r}")
 
 
@@ -158,22 +181,12 @@ def _homogeneous(r: np.ndarray | None = None, t=None) -> np.ndarray:
     return m
 
 
-def axis_angle_matrix(axis, angle: float) -> np.ndarray:
-    """Float64 rotation by ``angle`` (rad) about the unit ``axis`` (Rodrigues), NumPy."""
-    a = np.asarray(axis, dtype=np.float64)
-    c, s = math.cos(angle), math.sin(angle)
-    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
-    return c * np.eye(3) + s * k + (1.0 - c) * np.outer(a, a)
-
-
 def _rpy_from_matrix(r: np.ndarray) -> tuple[float, float, float]:
     """Angles with R ~= Rz(yaw) Ry(pitch) Rx(roll) by the usual formulas (roll = atan2(R21, R22),
     pitch = atan2(-R20, hypot(R00, R10)), yaw = atan2(R10, R00)), as URDF converters use them;
     near pitch = +-pi/2 the gimbal-robust extraction of the URDF writer."""
     cp = math.hypot(r[0, 0], r[1, 0])
     if cp < 1e-6:
-        from ._urdf_writer import matrix_to_rpy
-
         return matrix_to_rpy(r, check=False)
     return math.atan2(r[2, 1], r[2, 2]), math.atan2(-r[2, 0], cp), math.atan2(r[1, 0], r[0, 0])
 
@@ -194,10 +207,7 @@ def _orthonormalize(r: np.ndarray, where: str) -> np.ndarray:
             f"{where}: rotation matrix is not a rotation (|R R^T - I| = {dev:.3g}, det = "
             f"{np.linalg.det(r):.6g})"
         )
-    roll, pitch, yaw = _rpy_from_matrix(r)
-    return _rot_z(math.cos(yaw), math.sin(yaw)) @ _rot_y(math.cos(pitch), math.sin(pitch)) @ _rot_x(
-        math.cos(roll), math.sin(roll)
-    )
+    return rpy_to_matrix(_rpy_from_matrix(r))
 
 
 def _matrix_rows(el: ET.Element, n: int, where: str) -> np.ndarray:
@@ -247,10 +257,12 @@ def _transform(el: ET.Element, where: str) -> np.ndarray:
             if u is None:
                 raise ValueError(
                     f"{where}: <{item.tag}> has no unit attribute (Simox requires one, e.g. "
-                    "units=\"degree\" or unitsAngle=\"radian\")"
+                    'units="degree" or unitsAngle="radian")'
                 )
             if u not in _ANGLE_UNITS:
-                raise ValueError(f"{where}: <{item.tag}> has units {u!r}; expected degree or radian")
+                raise ValueError(
+                    f"{where}: <{item.tag}> has units {u!r}; expected degree or radian"
+                )
             cr, sr = _cos_sin(_float(item, "roll", where), u)
             cp, sp = _cos_sin(_float(item, "pitch", where), u)
             cy, sy = _cos_sin(_float(item, "yaw", where), u)
@@ -261,11 +273,13 @@ def _transform(el: ET.Element, where: str) -> np.ndarray:
             if not n > 0:
                 raise ValueError(f"{where}: <{item.tag}> is the zero quaternion")
             w, x, y, z = w / n, x / n, y / n, z / n
-            r = np.array([
-                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-            ])  # fmt: skip
+            r = np.array(
+                [
+                    [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                    [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                    [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+                ]
+            )
             local = _homogeneous(r)
         elif tag == "matrix3x3":
             local = _homogeneous(_orthonormalize(_matrix_rows(item, 3, where), where))
@@ -306,15 +320,25 @@ def _limits(el: ET.Element, kind: str, where: str) -> tuple[float, float]:
     if u is None:
         raise ValueError(f"{where}: <Limits> has no unit attribute (Simox requires one)")
     if kind == "revolute" and u not in _ANGLE_UNITS:
-        raise ValueError(f"{where}: <Limits> of a revolute joint has units {u!r}; expected degree or radian")
+        raise ValueError(
+            f"{where}: <Limits> of a revolute joint has units {u!r}; expected degree or radian"
+        )
     if kind == "prismatic" and u not in _LENGTH_UNITS:
-        raise ValueError(f"{where}: <Limits> of a prismatic joint has units {u!r}; expected mm or m")
-    conv = (lambda x: x * _ANGLE_UNITS[u]) if kind == "revolute" else (lambda x: x / _LENGTH_UNITS[u])
+        raise ValueError(
+            f"{where}: <Limits> of a prismatic joint has units {u!r}; expected mm or m"
+        )
+    conv = (
+        (lambda x: x * _ANGLE_UNITS[u]) if kind == "revolute" else (lambda x: x / _LENGTH_UNITS[u])
+    )
     default = math.pi if kind == "revolute" else 1.0  # Simox without lo/hi: +-180 deg, +-1000 mm
     lo = -default if _attr(el, "lo") is None else conv(_float(el, "lo", where))
     hi = default if _attr(el, "hi") is None else conv(_float(el, "hi", where))
     limitless = _attr(el, "limitless")
-    if kind == "revolute" and limitless is not None and limitless.strip().lower() in ("true", "1", "yes"):
+    if (
+        kind == "revolute"
+        and limitless is not None
+        and limitless.strip().lower() in ("true", "1", "yes")
+    ):
         return -math.inf, math.inf
     if lo > hi:
         raise ValueError(f"{where}: <Limits> lo={lo} > hi={hi}")
@@ -371,8 +395,8 @@ def _joint(node: _Node, el: ET.Element, where: str) -> None:
             )
         elif tag in ("dh", "prejointtransform", "postjointtransform"):
             raise ValueError(
-                f"{where}: <{item.tag}> inside <Joint> is deprecated in Simox; put it in the node's "
-                "<Transform>"
+                f"{where}: <{item.tag}> inside <Joint> is deprecated in Simox; put it in "
+                "the node's <Transform>"
             )
         else:
             raise ValueError(f"{where}: unknown element <{item.tag}> in <Joint>")
@@ -417,7 +441,9 @@ def _sensor(el: ET.Element, where: str) -> tuple[str, np.ndarray] | None:
     return name, (_transform(tr[0], f"{where}, sensor {name!r}") if tr else np.eye(4))
 
 
-def _robot_node(el: ET.Element, file: pathlib.Path, includes: list[tuple[str, pathlib.Path]]) -> _Node:
+def _robot_node(
+    el: ET.Element, file: pathlib.Path, includes: list[tuple[str, pathlib.Path]]
+) -> _Node:
     name = _attr(el, "name")
     if not name:
         raise ValueError(f"{file}: <RobotNode> without a name attribute")
@@ -469,7 +495,9 @@ def _parse_robot_root(file: pathlib.Path) -> ET.Element:
     return root
 
 
-def _load(file: pathlib.Path, nodes: dict[str, _Node], stack: tuple[pathlib.Path, ...]) -> tuple[str, str]:
+def _load(
+    file: pathlib.Path, nodes: dict[str, _Node], stack: tuple[pathlib.Path, ...]
+) -> tuple[str, str]:
     """Parse ``file`` (and its included robots) into ``nodes``; return (root node name, type)."""
     file = file.resolve()
     if file in stack:
@@ -592,11 +620,14 @@ def tree_from_simox(
         for c in n.children:
             if c in parent_of:
                 raise ValueError(
-                    f"{_where(n.file, c)}: node is the child of both {parent_of[c]!r} and {n.name!r}"
+                    f"{_where(n.file, c)}: node is the child of both {parent_of[c]!r} "
+                    f"and {n.name!r}"
                 )
             parent_of[c] = n.name
     if root_name in parent_of:
-        raise ValueError(f"{file}: RootNode {root_name!r} is also the child of {parent_of[root_name]!r}")
+        raise ValueError(
+            f"{file}: RootNode {root_name!r} is also the child of {parent_of[root_name]!r}"
+        )
 
     frame_names, parents, types, frame_joints = [], [], [], []
     origins, axes = [], []
@@ -635,7 +666,10 @@ def tree_from_simox(
         joint_names = [_sanitize(n) for n in joint_names]
     dup = sorted({n for n in frame_names if frame_names.count(n) > 1})
     if dup:
-        raise ValueError(f"{file}: frame names are not unique{' after sanitising' if sanitize_names else ''}: {dup}")
+        raise ValueError(
+            f"{file}: frame names are not unique"
+            f"{' after sanitising' if sanitize_names else ''}: {dup}"
+        )
 
     return KinematicTree(
         origins=jnp.asarray(np.stack(origins), dtype=dtype),

@@ -25,12 +25,26 @@ from ._tree import KinematicTree
 
 
 def _rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))  # fmt: skip
+    cr, sr, cp, sp, cy, sy = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
     rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
     ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
     rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
     return rz @ ry @ rx
+
+
+def axis_angle_matrix(axis, angle: float) -> np.ndarray:
+    """Float64 rotation by ``angle`` (rad) about the unit ``axis`` (Rodrigues), NumPy."""
+    a = np.asarray(axis, dtype=np.float64)
+    c, s = math.cos(angle), math.sin(angle)
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return c * np.eye(3) + s * k + (1.0 - c) * np.outer(a, a)
 
 
 def matrix_to_rpy(r, *, check: bool = True) -> tuple[float, float, float]:
@@ -65,8 +79,8 @@ def matrix_to_rpy(r, *, check: bool = True) -> tuple[float, float, float]:
         err = float(np.abs(_rpy_matrix(roll, pitch, yaw) - r).max())
         if not err <= 1e-12:
             raise ValueError(
-                f"matrix_to_rpy: the matrix is not a rotation to 1e-12 (roll-pitch-yaw reproduces it "
-                f"to {err:.3g}):\n{r}"
+                f"matrix_to_rpy: the matrix is not a rotation to 1e-12 (roll-pitch-yaw "
+                f"reproduces it to {err:.3g}):\n{r}"
             )
     return roll, pitch, yaw
 
@@ -82,7 +96,9 @@ def _nums(v) -> str:
     return " ".join(_num(x) for x in v)
 
 
-def tree_to_urdf(tree: KinematicTree, *, name: str | None = None, comment: str | None = None) -> str:
+def tree_to_urdf(
+    tree: KinematicTree, *, name: str | None = None, comment: str | None = None
+) -> str:
     """Write a kinematic tree as URDF text (kinematics only: links, joints, limits).
 
     Args:
@@ -109,8 +125,8 @@ def tree_to_urdf(tree: KinematicTree, *, name: str | None = None, comment: str |
     vel = np.asarray(tree.velocity_limits, dtype=np.float64)
     if tree.joint_types[0] != "fixed" or np.abs(origins[0] - np.eye(4)).max() > 0:
         raise ValueError(
-            f"{tree.name}: root frame {tree.frame_names[0]!r} has a joint or a non-identity origin; "
-            "URDF cannot express that (add a fixed parent frame first)"
+            f"{tree.name}: root frame {tree.frame_names[0]!r} has a joint or a non-identity "
+            "origin; URDF cannot express that (add a fixed parent frame first)"
         )
     if comment is not None and "--" in comment:
         raise ValueError("tree_to_urdf: comment must not contain '--' (XML comment syntax)")
@@ -152,26 +168,29 @@ def tree_to_urdf(tree: KinematicTree, *, name: str | None = None, comment: str |
                 urdf_type = kind
             else:
                 raise ValueError(
-                    f"{tree.name}: joint {jname!r} has limits [{lo}, {hi}], which URDF cannot express"
+                    f"{tree.name}: joint {jname!r} has limits [{lo}, {hi}], which URDF cannot "
+                    "express"
                 )
             a = axes[i]
             if abs(float(np.linalg.norm(a)) - 1.0) > 1e-12:
-                raise ValueError(f"{tree.name}: joint {jname!r} axis {a.tolist()} is not a unit vector")
+                raise ValueError(
+                    f"{tree.name}: joint {jname!r} axis {a.tolist()} is not a unit vector"
+                )
         parts = [
-            f"  <joint name={quoteattr(jname)} type=\"{urdf_type}\">",
+            f'  <joint name={quoteattr(jname)} type="{urdf_type}">',
             f"<parent link={quoteattr(parent)}/>",
             f"<child link={quoteattr(frame)}/>",
-            f"<origin xyz=\"{_nums(o[:3, 3])}\" rpy=\"{_nums(rpy)}\"/>",
+            f'<origin xyz="{_nums(o[:3, 3])}" rpy="{_nums(rpy)}"/>',
         ]
         if kind != "fixed":
             v = float(vel[tree.frame_joints[i]])
             v_text = "0" if math.isinf(v) else _num(v)
-            parts.append(f"<axis xyz=\"{_nums(axes[i])}\"/>")
+            parts.append(f'<axis xyz="{_nums(axes[i])}"/>')
             if urdf_type == "continuous":
-                parts.append(f"<limit effort=\"0\" velocity=\"{v_text}\"/>")
+                parts.append(f'<limit effort="0" velocity="{v_text}"/>')
             else:
                 parts.append(
-                    f"<limit lower=\"{_num(lo)}\" upper=\"{_num(hi)}\" effort=\"0\" velocity=\"{v_text}\"/>"
+                    f'<limit lower="{_num(lo)}" upper="{_num(hi)}" effort="0" velocity="{v_text}"/>'
                 )
         parts.append("</joint>")
         lines.append("".join(parts))
@@ -182,8 +201,13 @@ def tree_to_urdf(tree: KinematicTree, *, name: str | None = None, comment: str |
 # --------------------------------------------------------------------------- tree edits
 
 
-def _rebuild(tree: KinematicTree, keep: Sequence[int], origins: np.ndarray, types: list[str],
-             joint_of: list[int]) -> KinematicTree:  # fmt: skip
+def _rebuild(
+    tree: KinematicTree,
+    keep: Sequence[int],
+    origins: np.ndarray,
+    types: list[str],
+    joint_of: list[int],
+) -> KinematicTree:
     """A new tree from the frames ``keep`` (indices, topological), with edited origins/types.
 
     ``joint_of[i]`` is the old joint index of frame i (or -1); joints keep their relative order.
@@ -229,8 +253,6 @@ def fix_joints(tree: KinematicTree, joints: Mapping[str, float] | Iterable[str])
     types = list(tree.joint_types)
     joint_of = list(tree.frame_joints)
     lower, upper = np.asarray(tree.lower), np.asarray(tree.upper)
-    from ._simox import axis_angle_matrix
-
     for jname, v in values.items():
         j = tree.joint_index(jname)
         v = float(v)
@@ -267,8 +289,13 @@ def remove_frames(tree: KinematicTree, frames: Iterable[str]) -> KinematicTree:
         if tree.parents[i] in drop:
             drop.add(i)
     keep = [i for i in range(tree.num_frames) if i not in drop]
-    return _rebuild(tree, keep, np.asarray(tree.origins, dtype=np.float64), list(tree.joint_types),
-                    list(tree.frame_joints))  # fmt: skip
+    return _rebuild(
+        tree,
+        keep,
+        np.asarray(tree.origins, dtype=np.float64),
+        list(tree.joint_types),
+        list(tree.frame_joints),
+    )
 
 
 def rename_frames(tree: KinematicTree, mapping: Mapping[str, str]) -> KinematicTree:
@@ -282,11 +309,18 @@ def rename_frames(tree: KinematicTree, mapping: Mapping[str, str]) -> KinematicT
     frames = tuple(mapping.get(f, f) for f in tree.frame_names)
     joints = tuple(mapping.get(j, j) for j in tree.joint_names)
     return KinematicTree(
-        origins=tree.origins, axes=tree.axes, lower=tree.lower, upper=tree.upper,
-        velocity_limits=tree.velocity_limits, frame_names=frames, parents=tree.parents,
-        joint_types=tree.joint_types, frame_joints=tree.frame_joints, joint_names=joints,
+        origins=tree.origins,
+        axes=tree.axes,
+        lower=tree.lower,
+        upper=tree.upper,
+        velocity_limits=tree.velocity_limits,
+        frame_names=frames,
+        parents=tree.parents,
+        joint_types=tree.joint_types,
+        frame_joints=tree.frame_joints,
+        joint_names=joints,
         name=tree.name,
-    )  # fmt: skip
+    )
 
 
 def add_fixed_frame(tree: KinematicTree, name: str, parent: str, origin) -> KinematicTree:
@@ -302,19 +336,26 @@ def add_fixed_frame(tree: KinematicTree, name: str, parent: str, origin) -> Kine
     if o.shape != (4, 4):
         raise ValueError(f"add_fixed_frame: origin must be 4x4, got shape {o.shape}")
     r = o[:3, :3]
-    if np.abs(r @ r.T - np.eye(3)).max() > 1e-12 or np.linalg.det(r) <= 0 or np.abs(
-        o[3] - [0.0, 0.0, 0.0, 1.0]
-    ).max() > 0:
+    if (
+        np.abs(r @ r.T - np.eye(3)).max() > 1e-12
+        or np.linalg.det(r) <= 0
+        or np.abs(o[3] - [0.0, 0.0, 0.0, 1.0]).max() > 0
+    ):
         raise ValueError(f"add_fixed_frame: origin of {name!r} is not a rigid transform")
     dtype = tree.origins.dtype
     return KinematicTree(
         origins=jnp.concatenate([tree.origins, jnp.asarray(o[None], dtype=dtype)]),
         axes=jnp.concatenate([tree.axes, jnp.asarray([[0.0, 0.0, 1.0]], dtype=dtype)]),
-        lower=tree.lower, upper=tree.upper, velocity_limits=tree.velocity_limits,
-        frame_names=(*tree.frame_names, name), parents=(*tree.parents, p),
-        joint_types=(*tree.joint_types, "fixed"), frame_joints=(*tree.frame_joints, -1),
-        joint_names=tree.joint_names, name=tree.name,
-    )  # fmt: skip
+        lower=tree.lower,
+        upper=tree.upper,
+        velocity_limits=tree.velocity_limits,
+        frame_names=(*tree.frame_names, name),
+        parents=(*tree.parents, p),
+        joint_types=(*tree.joint_types, "fixed"),
+        frame_joints=(*tree.frame_joints, -1),
+        joint_names=tree.joint_names,
+        name=tree.name,
+    )
 
 
 def subtree(tree: KinematicTree, root: str) -> KinematicTree:
@@ -327,7 +368,9 @@ def subtree(tree: KinematicTree, root: str) -> KinematicTree:
     """
     r = tree.frame_index(root)
     if tree.joint_types[r] != "fixed":
-        raise ValueError(f"{tree.name}: frame {root!r} is moved by a joint; fix it before taking its subtree")
+        raise ValueError(
+            f"{tree.name}: frame {root!r} is moved by a joint; fix it before taking its subtree"
+        )
     keep = {r}
     for i in range(r + 1, tree.num_frames):
         if tree.parents[i] in keep:

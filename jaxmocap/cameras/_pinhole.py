@@ -116,6 +116,14 @@ class Camera(eqx.Module):
         )
         if R.shape != (3, 3):
             raise ValueError(f"R_cam_from_world must have shape (3, 3); got {R.shape}")
+        if not _is_traced(R_cam_from_world) and R_cam_from_world is not None:
+            r = np.asarray(R_cam_from_world, dtype=np.float64)
+            err = np.max(np.abs(r.T @ r - np.eye(3)))
+            if not (err < 1e-6 and np.linalg.det(r) > 0):
+                raise ValueError(
+                    f"R_cam_from_world must be a rotation matrix (|R^T R - I| = {err:.3g}, "
+                    f"det = {np.linalg.det(r):.6g})"
+                )
         t = (
             jnp.zeros(3, dtype=dtype)
             if t_cam_from_world is None
@@ -177,7 +185,9 @@ class Projection(NamedTuple):
     in_front: Bool[Array, " *batch"]
     """``depth > 0``: the point is in front of the camera."""
     in_image: Bool[Array, " *batch"]
-    """In front and inside ``[-0.5, width - 0.5) x [-0.5, height - 0.5)``."""
+    """In front and inside ``[-0.5, width - 0.5) x [-0.5, height - 0.5)``. (Strong barrel
+    distortion can fold points from far outside the field of view back into the image; this flag
+    does not detect that.)"""
 
 
 class Ray(NamedTuple):
@@ -338,18 +348,20 @@ def world_to_camera(
     camera: Camera, points: Float[ArrayLike, "*batch 3"]
 ) -> Float[Array, "*batch 3"]:
     """``R_cam_from_world @ X + t_cam_from_world`` for world points ``X``."""
-    points = jnp.asarray(points)
+    points = _as_float(camera, points)
     _check_last(points, 3, "points")
-    return jnp.einsum("ij,...j->...i", camera.R_cam_from_world, points) + camera.t_cam_from_world
+    rotated = jnp.einsum("ij,...j->...i", camera.R_cam_from_world, points)
+    return rotated + jnp.broadcast_to(camera.t_cam_from_world, rotated.shape)
 
 
 def camera_to_world(
     camera: Camera, points: Float[ArrayLike, "*batch 3"]
 ) -> Float[Array, "*batch 3"]:
     """Inverse of :func:`world_to_camera`: ``R^T (X_cam - t)``."""
-    points = jnp.asarray(points)
+    points = _as_float(camera, points)
     _check_last(points, 3, "points")
-    return jnp.einsum("ji,...j->...i", camera.R_cam_from_world, points - camera.t_cam_from_world)
+    shifted = points - jnp.broadcast_to(camera.t_cam_from_world, points.shape)
+    return jnp.einsum("ji,...j->...i", camera.R_cam_from_world, shifted)
 
 
 def camera_center(camera: Camera) -> Float[Array, "3"]:
@@ -363,12 +375,21 @@ def projection_matrix(camera: Camera) -> Float[Array, "3 4"]:
     return camera.K @ Rt
 
 
+def _as_float(camera: Camera, x: ArrayLike) -> Array:
+    """Input coordinates in the camera's float dtype (explicit, for strict dtype promotion)."""
+    return jnp.asarray(x, dtype=camera.intrinsics.dtype)
+
+
 def _normalized_to_pixels(camera: Camera, xy: Array) -> Array:
-    return xy * camera.intrinsics[:2] + camera.intrinsics[2:]
+    f = jnp.broadcast_to(camera.intrinsics[:2], xy.shape)
+    c = jnp.broadcast_to(camera.intrinsics[2:], xy.shape)
+    return xy * f + c
 
 
 def _pixels_to_normalized(camera: Camera, uv: Array) -> Array:
-    return (uv - camera.intrinsics[2:]) / camera.intrinsics[:2]
+    f = jnp.broadcast_to(camera.intrinsics[:2], uv.shape)
+    c = jnp.broadcast_to(camera.intrinsics[2:], uv.shape)
+    return (uv - c) / f
 
 
 def project(camera: Camera, points: Float[ArrayLike, "*batch 3"]) -> Projection:
@@ -383,7 +404,7 @@ def project(camera: Camera, points: Float[ArrayLike, "*batch 3"]) -> Projection:
         ``in_image``. Pixels and their gradients are finite for every input (the division by ``Z``
         is guarded at ``|Z| < 1e-12``).
     """
-    points = jnp.asarray(points)
+    points = _as_float(camera, points)
     _check_last(points, 3, "points")
     pc = world_to_camera(camera, points)
     z = pc[..., 2]
@@ -412,7 +433,7 @@ def project_jacobian(
     Returns:
         ``(*batch, 2, 3)`` Jacobians.
     """
-    points = jnp.asarray(points)
+    points = _as_float(camera, points)
     _check_last(points, 3, "points")
     one = jax.jacfwd(lambda p: project(camera, p).pixels)
     return jnp.vectorize(one, signature="(3)->(2,3)")(points)
@@ -429,7 +450,7 @@ def pixels_to_normalized(
 
     ``cv2.undistortPoints(pixels, K, D)`` (no ``R``, no ``P``); see :func:`undistort_normalized`.
     """
-    pixels = jnp.asarray(pixels)
+    pixels = _as_float(camera, pixels)
     _check_last(pixels, 2, "pixels")
     xy_d = _pixels_to_normalized(camera, pixels)
     return undistort_normalized(

@@ -261,8 +261,8 @@ def triangulate(
     Returns:
         Points in the rig's world frame (the left camera frame for a calibrated rig).
     """
-    xl = jnp.asarray(pixels_left)
-    xr = jnp.asarray(pixels_right)
+    xl = jnp.asarray(pixels_left, dtype=rig.left.intrinsics.dtype)
+    xr = jnp.asarray(pixels_right, dtype=rig.right.intrinsics.dtype)
     _check_pixels(xl, "pixels_left")
     _check_pixels(xr, "pixels_right")
     nl = pixels_to_normalized(rig.left, xl)
@@ -291,8 +291,8 @@ def triangulate_midpoint(
     Returns:
         Points in the rig's world frame.
     """
-    xl = jnp.asarray(pixels_left)
-    xr = jnp.asarray(pixels_right)
+    xl = jnp.asarray(pixels_left, dtype=rig.left.intrinsics.dtype)
+    xr = jnp.asarray(pixels_right, dtype=rig.right.intrinsics.dtype)
     _check_pixels(xl, "pixels_left")
     _check_pixels(xr, "pixels_right")
     r1 = backproject(rig.left, xl)
@@ -317,7 +317,13 @@ def stereo_reprojection_residuals(
     """``(project_left(X) - x_left, project_right(X) - x_right)`` in pixels, with distortion."""
     pl = project(rig.left, points).pixels
     pr = project(rig.right, points).pixels
-    return jnp.concatenate([pl - jnp.asarray(pixels_left), pr - jnp.asarray(pixels_right)], -1)
+    return jnp.concatenate(
+        [
+            pl - jnp.asarray(pixels_left, dtype=rig.left.intrinsics.dtype),
+            pr - jnp.asarray(pixels_right, dtype=rig.right.intrinsics.dtype),
+        ],
+        -1,
+    )
 
 
 def _residuals_one(rig: StereoRig, p: Array, a: Array, b: Array) -> Array:
@@ -392,8 +398,8 @@ def triangulate_refined(
     Returns:
         Points in the rig's world frame.
     """
-    xl = jnp.asarray(pixels_left)
-    xr = jnp.asarray(pixels_right)
+    xl = jnp.asarray(pixels_left, dtype=rig.left.intrinsics.dtype)
+    xr = jnp.asarray(pixels_right, dtype=rig.right.intrinsics.dtype)
     _check_pixels(xl, "pixels_left")
     _check_pixels(xr, "pixels_right")
     X0 = triangulate(rig, xl, xr)

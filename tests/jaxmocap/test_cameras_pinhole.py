@@ -226,7 +226,8 @@ def test_undistort_gradient_matches_finite_differences():
     np.testing.assert_allclose(np.asarray(J), J_ref, rtol=0, atol=1e-9)
     h = 1e-5
     g = lambda p: np.asarray(undistort_jit(cam, jnp.asarray(p)))
-    J_fd = np.stack([(g(uv + h * e) - g(uv - h * e)) / (2 * h) for e in np.eye(2)], -1)
+    uv_np = np.asarray(uv)
+    J_fd = np.stack([(g(uv_np + h * e) - g(uv_np - h * e)) / (2 * h) for e in np.eye(2)], -1)
     np.testing.assert_allclose(np.asarray(J), J_fd, rtol=0, atol=1e-7)
 
 
@@ -288,6 +289,8 @@ def test_camera_construction_errors():
         jc.Camera(np.array([-500.0, 500, 320, 240]), width=640, height=480)
     with pytest.raises(ValueError, match=r"R_cam_from_world must have shape \(3, 3\)"):
         jc.Camera(K, width=640, height=480, R_cam_from_world=np.eye(4))
+    with pytest.raises(ValueError, match="R_cam_from_world must be a rotation matrix"):
+        jc.Camera(K, width=640, height=480, R_cam_from_world=np.diag([1.0, 1.0, -1.0]))
     with pytest.raises(ValueError, match="t_cam_from_world"):
         jc.Camera(K, width=640, height=480, t_cam_from_world=np.zeros(4))
     with pytest.raises(ValueError, match="width must be a positive integer"):

@@ -150,8 +150,8 @@ def test_triangulation_derivatives(method):
     rng = np.random.default_rng(5)
     rig, (*_, R_w, t_w) = random_rig(rng)
     X = points_in_front(rng, R_w, t_w)
-    xl = project_jit(rig.left, jnp.asarray(X)).pixels + rng.normal(size=(N, 2)) * 0.5
-    xr = project_jit(rig.right, jnp.asarray(X)).pixels + rng.normal(size=(N, 2)) * 0.5
+    xl = np.asarray(project_jit(rig.left, jnp.asarray(X)).pixels) + rng.normal(size=(N, 2)) * 0.5
+    xr = np.asarray(project_jit(rig.right, jnp.asarray(X)).pixels) + rng.normal(size=(N, 2)) * 0.5
     f = lambda a, b: PUBLIC[method](rig, a, b)
     jf = jax.jit(jax.vmap(jax.jacfwd(f, argnums=(0, 1))))(xl, xr)
     jr = jax.jit(jax.vmap(jax.jacrev(f, argnums=(0, 1))))(xl, xr)

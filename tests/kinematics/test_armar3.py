@@ -1,4 +1,4 @@
-"""The shipped ARMAR-IIIb model against its Simox source, pytorch-kinematics and finite differences."""
+"""The shipped ARMAR-IIIb model vs its Simox source, pytorch-kinematics, finite differences."""
 
 import importlib.util
 import math
@@ -22,8 +22,7 @@ from kinematics._armar3 import (
     armar3b,
 )
 from kinematics._simox import tree_from_simox
-from tests.helpers import finite_difference_jacobian, pk_chain_float64, pk_fk_all
-
+from tests.helpers import pk_chain_float64, pk_fk_all
 
 FK = jax.jit(k.forward_kinematics)
 POSES = jax.jit(k.frame_poses, static_argnums=2)
@@ -57,8 +56,12 @@ def test_structure_and_groups(robot):
     sizes = {g: len(robot.group(g)) for g in ("torso", "head", "left_arm", "right_arm")}
     assert sizes == {"torso": 3, "head": 7, "left_arm": 7, "right_arm": 7}
     assert sorted(robot.torso + robot.head + robot.left_arm + robot.right_arm) == list(range(24))
-    for g, names in (("torso", TORSO_JOINTS), ("head", HEAD_JOINTS), ("left_arm", LEFT_ARM_JOINTS),
-                     ("right_arm", RIGHT_ARM_JOINTS)):  # fmt: skip
+    for g, names in (
+        ("torso", TORSO_JOINTS),
+        ("head", HEAD_JOINTS),
+        ("left_arm", LEFT_ARM_JOINTS),
+        ("right_arm", RIGHT_ARM_JOINTS),
+    ):
         assert tuple(t.joint_names[i] for i in robot.group(g)) == names
     assert all(t.joint_types[t.joint_frame(j)] == "revolute" for j in range(24))
     for f in (*CAMERA_FRAMES, *robot.tcp_frames, robot.base_frame):
@@ -73,8 +76,13 @@ def test_structure_and_groups(robot):
 def test_shipped_file_header():
     text = ARMAR3B_URDF.read_text()
     head = text[: text.index("<robot")]
-    for fact in ("Simox", "LGPL-2.1", "2f26867286fa62987e004433d4d0c97ab1200cfe",
-                 "softbankrobotics-research/Simox", "ArmarIII.xml"):  # fmt: skip
+    for fact in (
+        "Simox",
+        "LGPL-2.1",
+        "2f26867286fa62987e004433d4d0c97ab1200cfe",
+        "softbankrobotics-research/Simox",
+        "ArmarIII.xml",
+    ):
         assert fact in head, fact
 
 
@@ -92,8 +100,10 @@ def test_fk_matches_pytorch_kinematics_on_the_shipped_urdf(robot, monkeypatch):
 
 
 def test_zero_pose_tcp_in_platform_frame(robot):
-    """SOURCE.md: zero-pose TCP R in the Platform frame at (0.3195, 0.513, 1.0775) m (4 decimals)."""
-    p = np.asarray(POSES(robot.tree, robot.tree.zero_configuration(), ("Platform", "TCP_R", "TCP_L")))
+    """SOURCE.md: zero-pose TCP R in the Platform frame at (0.3195, 0.513, 1.0775) m."""
+    p = np.asarray(
+        POSES(robot.tree, robot.tree.zero_configuration(), ("Platform", "TCP_R", "TCP_L"))
+    )
     right = np.linalg.inv(p[0]) @ p[1]
     np.testing.assert_array_equal(np.round(right[:3, 3], 4), [0.3195, 0.513, 1.0775])
     left = np.linalg.inv(p[0]) @ p[2]
@@ -106,13 +116,15 @@ def _log_so3(r):
     """Rotation vectors of rotation matrices (..., 3, 3), NumPy (angles well below pi here)."""
     c = np.clip((np.trace(r, axis1=-2, axis2=-1) - 1) / 2, -1, 1)
     angle = np.arccos(c)
-    w = np.stack([r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1)
+    w = np.stack(
+        [r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1
+    )
     scale = np.where(angle < 1e-12, 0.5, angle / (2 * np.sin(np.maximum(angle, 1e-12))))
     return w * scale[..., None]
 
 
 def test_tcp_jacobian_matches_finite_differences(robot):
-    """Geometric Jacobian of both TCPs vs central differences (h = 1e-6) of positions and rotations."""
+    """Geometric Jacobian of both TCPs vs central differences of positions and rotations."""
     t = robot.tree
     qs = random_q(t, 4, seed=2)
     h = 1e-6
@@ -147,14 +159,18 @@ def test_camera_frames(robot):
     cams = np.asarray(robot.camera_poses(qs))
     np.testing.assert_allclose(cams, p[:, 2:4], atol=0)
     r = cams[..., :3, :3]
-    np.testing.assert_allclose(r @ np.swapaxes(r, -1, -2), np.broadcast_to(np.eye(3), r.shape), atol=1e-14)
+    np.testing.assert_allclose(
+        r @ np.swapaxes(r, -1, -2), np.broadcast_to(np.eye(3), r.shape), atol=1e-14
+    )
     np.testing.assert_allclose(np.linalg.det(r), 1.0, atol=1e-14)
     # OpenCV axes at the zero pose: x to the robot's right (+x), y down (-z), z forward (+y);
     # position in closed form from the Simox translations (mm): x = -+46.5,
     # y = 158 - 35 + 100 + 20, z = 890 + 485 + 118 + 120 + 54.5
     c0 = cams[0]
     np.testing.assert_allclose(c0[0, :3, :3], [[1, 0, 0], [0, 0, 1], [0, -1, 0]], atol=1e-15)
-    np.testing.assert_allclose(c0[:, :3, 3], [[-0.0465, 0.243, 1.6675], [0.0465, 0.243, 1.6675]], atol=1e-15)
+    np.testing.assert_allclose(
+        c0[:, :3, 3], [[-0.0465, 0.243, 1.6675], [0.0465, 0.243, 1.6675]], atol=1e-15
+    )
     # the cameras sit 20 mm ahead of the pan axes, which are 93 mm apart: with zero pans the right
     # camera is at (+93 mm, 0, 0) in the left camera frame, whatever the neck, tilt and torso
     rel = np.linalg.inv(cams[:100, 0]) @ cams[:100, 1]
@@ -173,7 +189,9 @@ def test_camera_frames(robot):
         cam = cams[row, 0]
         rot = np.asarray(k.rotation_about_axis(eye[:3, 2], a))
         np.testing.assert_allclose(cam[:3, :3], rot @ c0[0, :3, :3], atol=1e-15)
-        np.testing.assert_allclose(cam[:3, 3], eye[:3, 3] + rot @ (c0[0, :3, 3] - eye[:3, 3]), atol=1e-15)
+        np.testing.assert_allclose(
+            cam[:3, 3], eye[:3, 3] + rot @ (c0[0, :3, 3] - eye[:3, 3]), atol=1e-15
+        )
         assert np.sign(cam[0, 2]) == np.sign(a)
 
 
@@ -188,11 +206,11 @@ def test_jit_and_vmap_of_model_methods(robot):
         robot.tcp_poses(np.zeros(7))
 
 
-# ----------------------------------------------------------------------------- against the source data
+# ------------------------------------------------------------------------ against the source data
 
 
 def test_matches_simox_parse(shared_data, robot):
-    """Shipped URDF (read at run time) == tree_from_simox of the Simox files, 1000 configurations."""
+    """Shipped URDF (read at run time) == tree_from_simox of the Simox files, 1000 configs."""
     full = tree_from_simox(shared_data / "armar3", sanitize_names=True)
     t = robot.tree
     q = random_q(t, 1000, seed=11)
@@ -206,23 +224,42 @@ def test_matches_simox_parse(shared_data, robot):
     for j, n in enumerate(t.joint_names):
         i = full.joint_index(n)
         ours_lim = [float(t.lower[j]), float(t.upper[j]), float(t.velocity_limits[j])]
-        assert ours_lim == [float(full.lower[i]), float(full.upper[i]), float(full.velocity_limits[i])]
+        assert ours_lim == [
+            float(full.lower[i]),
+            float(full.upper[i]),
+            float(full.velocity_limits[i]),
+        ]
 
 
 def test_limits_in_degrees_from_the_xml(shared_data, robot):
     """Joint limits of the 24 joints against the degrees written in the Simox files."""
-    text = "".join((shared_data / "armar3" / f).read_text()
-                   for f in ("ArmarIII.xml", "ArmarIII-Head.xml", "ArmarIII-LeftArm.xml", "ArmarIII-RightArm.xml"))  # fmt: skip
+    text = "".join(
+        (shared_data / "armar3" / f).read_text()
+        for f in (
+            "ArmarIII.xml",
+            "ArmarIII-Head.xml",
+            "ArmarIII-LeftArm.xml",
+            "ArmarIII-RightArm.xml",
+        )
+    )
     for j, name in enumerate(robot.tree.joint_names):
-        node = re.search(r'<RobotNode name="%s">(.*?)</RobotNode>' % name.replace("_", "[ _]"), text, re.S)
+        node = re.search(
+            r'<RobotNode name="{}">(.*?)</RobotNode>'.format(name.replace("_", "[ _]")),
+            text,
+            re.S,
+        )
         lim = re.search(r'<Limits unit="degree" lo="([-\d.]+)" hi="([-\d.]+)"/>', node.group(1))
         lo, hi = (float(v) * math.pi / 180 for v in lim.groups())
-        assert abs(float(robot.tree.lower[j]) - lo) < 1e-15 and abs(float(robot.tree.upper[j]) - hi) < 1e-15, name
+        assert (
+            abs(float(robot.tree.lower[j]) - lo) < 1e-15
+            and abs(float(robot.tree.upper[j]) - hi) < 1e-15
+        ), name
 
 
 def _restore_right_angles(urdf_text):
     """The reference URDF writes rpy with 9 decimals; all ArmarIII angles are multiples of 15 deg:
     restore each value within 1e-9 of k * 15 deg to the exact multiple."""
+
     def fix(m):
         out = []
         for v in m.group(1).split():

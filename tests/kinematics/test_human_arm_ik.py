@@ -501,3 +501,5 @@ def test_non_positive_lengths_raise():
         arm_inverse_kinematics(np.eye(3), np.zeros(3), np.ones(3), -0.3, 0.3, 0.0)
     with pytest.raises(Exception, match="a and b must be > 0"):
         jax.block_until_ready(ik(np.eye(3), np.zeros(3), np.ones(3), 0.3, 0.0, 0.0))
+    with pytest.raises(Exception, match="elbow coincides with the shoulder"):
+        jax.block_until_ready(from_elbow([(np.eye(3), np.zeros(3), np.zeros(3), np.ones(3))])[0])

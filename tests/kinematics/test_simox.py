@@ -22,7 +22,6 @@ from kinematics._urdf_writer import (
 )
 from tests.helpers import pk_chain_float64, pk_fk_all
 
-
 # ----------------------------------------------------------------------------- independent NumPy
 
 
@@ -65,9 +64,11 @@ def quat(x, y, z, w):
     n = math.sqrt(x * x + y * y + z * z + w * w)
     x, y, z, w = x / n, y / n, z / n, w / n
     m = np.eye(4)
-    m[:3, :3] = [[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                 [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                 [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]]  # fmt: skip
+    m[:3, :3] = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ]
     return m
 
 
@@ -146,7 +147,9 @@ ARM_XML = """<?xml version="1.0" encoding="UTF-8" ?>
 </Robot>
 """.format(
     rows="\n".join(
-        f'        <row{i + 1} c1="{float(M4[i, 0])!r}" c2="{float(M4[i, 1])!r}" c3="{float(M4[i, 2])!r}" c4="{float(M4[i, 3])!r}"/>'
+        f"        <row{i + 1} "
+        + " ".join(f'c{j + 1}="{float(M4[i, j])!r}"' for j in range(4))
+        + "/>"
         for i in range(4)
     ),
     q=Q_ELBOW,
@@ -188,9 +191,27 @@ def random_q(tree, n, seed=0):
 def test_structure_units_and_limits(robot_dir):
     t = tree_from_simox(robot_dir / "TestBot.xml", include_sensors=True)
     assert t.name == "TestBot"
-    assert t.frame_names == ("Base", "Link 1", "Slider", "Arm Base", "Elbow", "Tool", "Marker", "Wheel")
+    assert t.frame_names == (
+        "Base",
+        "Link 1",
+        "Slider",
+        "Arm Base",
+        "Elbow",
+        "Tool",
+        "Marker",
+        "Wheel",
+    )
     assert t.joint_names == ("Link 1", "Slider", "Elbow", "Wheel")
-    assert t.joint_types == ("fixed", "revolute", "prismatic", "fixed", "revolute", "fixed", "fixed", "revolute")
+    assert t.joint_types == (
+        "fixed",
+        "revolute",
+        "prismatic",
+        "fixed",
+        "revolute",
+        "fixed",
+        "fixed",
+        "revolute",
+    )
     np.testing.assert_allclose(t.axes[1], [0, 1, 0])  # <Axis 0 2 0> normalised
     np.testing.assert_allclose(t.axes[2], [0, 0, -1])
     np.testing.assert_allclose(t.axes[4], [0, 0, 1])  # default axis
@@ -201,7 +222,11 @@ def test_structure_units_and_limits(robot_dir):
     assert np.isinf(t.velocity_limits[2])  # no <MaxVelocity>
     assert tree_from_simox(robot_dir).frame_names == t.frame_names[:6] + ("Wheel",)  # folder form
     s = tree_from_simox(robot_dir, sanitize_names=True)
-    assert s.frame_names[1] == "Link_1" and s.joint_names[0] == "Link_1" and "Arm_Base" in s.frame_names
+    assert (
+        s.frame_names[1] == "Link_1"
+        and s.joint_names[0] == "Link_1"
+        and "Arm_Base" in s.frame_names
+    )
 
 
 def test_fk_matches_simox_semantics(robot_dir):
@@ -215,7 +240,9 @@ def test_fk_matches_simox_semantics(robot_dir):
             worst = max(worst, float(np.abs(poses[i] - exp[name]).max()))
     assert worst < 1e-14
     # vmap of the single-example call gives the batched result
-    np.testing.assert_allclose(jax.jit(jax.vmap(k.forward_kinematics, (None, 0)))(t, qs), fk, atol=1e-15)
+    np.testing.assert_allclose(
+        jax.jit(jax.vmap(k.forward_kinematics, (None, 0)))(t, qs), fk, atol=1e-15
+    )
 
 
 def test_right_angles_are_exact(robot_dir):
@@ -281,7 +308,9 @@ def test_written_numbers_are_exact(robot_dir):
     xyz = [float(v) for v in j["Arm_Base"].find("origin").get("xyz").split()]
     assert xyz == list(np.asarray(t.origins[3, :3, 3]))  # bit-exact
     lim = j["Slider"].find("limit")
-    assert float(lim.get("upper")) == 0.25 and float(lim.get("velocity")) == float(t.velocity_limits[1])
+    assert float(lim.get("upper")) == 0.25 and float(lim.get("velocity")) == float(
+        t.velocity_limits[1]
+    )
     assert j["Wheel"].get("type") == "continuous"
     assert j["Elbow"].find("limit").get("velocity") == "0"  # unknown velocity
 
@@ -291,24 +320,45 @@ def test_writer_errors(robot_dir):
     with pytest.raises(ValueError, match="must not contain '--'"):
         tree_to_urdf(t, comment="a -- b")
     moved_root = k.KinematicTree(
-        origins=t.origins.at[0, 0, 3].set(1.0), axes=t.axes, lower=t.lower, upper=t.upper,
-        velocity_limits=t.velocity_limits, frame_names=t.frame_names, parents=t.parents,
-        joint_types=t.joint_types, frame_joints=t.frame_joints, joint_names=t.joint_names,
-    )  # fmt: skip
+        origins=t.origins.at[0, 0, 3].set(1.0),
+        axes=t.axes,
+        lower=t.lower,
+        upper=t.upper,
+        velocity_limits=t.velocity_limits,
+        frame_names=t.frame_names,
+        parents=t.parents,
+        joint_types=t.joint_types,
+        frame_joints=t.frame_joints,
+        joint_names=t.joint_names,
+    )
     with pytest.raises(ValueError, match="root frame 'Base'"):
         tree_to_urdf(moved_root)
     one_sided = k.KinematicTree(
-        origins=t.origins, axes=t.axes, lower=t.lower.at[0].set(-jnp.inf), upper=t.upper,
-        velocity_limits=t.velocity_limits, frame_names=t.frame_names, parents=t.parents,
-        joint_types=t.joint_types, frame_joints=t.frame_joints, joint_names=t.joint_names,
-    )  # fmt: skip
+        origins=t.origins,
+        axes=t.axes,
+        lower=t.lower.at[0].set(-jnp.inf),
+        upper=t.upper,
+        velocity_limits=t.velocity_limits,
+        frame_names=t.frame_names,
+        parents=t.parents,
+        joint_types=t.joint_types,
+        frame_joints=t.frame_joints,
+        joint_names=t.joint_names,
+    )
     with pytest.raises(ValueError, match="joint 'Link 1' has limits"):
         tree_to_urdf(one_sided)
     sheared = k.KinematicTree(
-        origins=t.origins.at[2, 0, 1].add(0.1), axes=t.axes, lower=t.lower, upper=t.upper,
-        velocity_limits=t.velocity_limits, frame_names=t.frame_names, parents=t.parents,
-        joint_types=t.joint_types, frame_joints=t.frame_joints, joint_names=t.joint_names,
-    )  # fmt: skip
+        origins=t.origins.at[2, 0, 1].add(0.1),
+        axes=t.axes,
+        lower=t.lower,
+        upper=t.upper,
+        velocity_limits=t.velocity_limits,
+        frame_names=t.frame_names,
+        parents=t.parents,
+        joint_types=t.joint_types,
+        frame_joints=t.frame_joints,
+        joint_names=t.joint_names,
+    )
     with pytest.raises(ValueError, match="origin of frame 'Slider' is not a rigid transform"):
         tree_to_urdf(sheared)
 
@@ -372,44 +422,93 @@ def _robot(body, root="A"):
     return f'<Robot Type="T" RootNode="{root}">{body}</Robot>'
 
 
+RA = '<RobotNode name="A">'
+
+
 @pytest.mark.parametrize(
     "body, match",
     [
-        ('<RobotNode name="A"><Child name="B"/></RobotNode>', r"<Child name='B'> names no RobotNode"),
+        (
+            '<RobotNode name="A"><Child name="B"/></RobotNode>',
+            r"<Child name='B'> names no RobotNode",
+        ),
         ('<RobotNode name="A"/><RobotNode name="A"/>', "defined twice"),
         ('<RobotNode name="B"/>', "RootNode 'A' is not defined"),
-        ('<RobotNode name="A"><Joint type="revolute"><Limits unit="kg" lo="0" hi="1"/></Joint></RobotNode>',
-         "units 'kg'; expected degree or radian"),
-        ('<RobotNode name="A"><Joint type="revolute"><Limits lo="0" hi="1"/></Joint></RobotNode>',
-         "<Limits> has no unit"),
-        ('<RobotNode name="A"><Joint type="prismatic"><TranslationDirection x="0" y="0" z="1"/>'
-         '<Limits unit="degree" lo="0" hi="1"/></Joint></RobotNode>', "expected mm or m"),
-        ('<RobotNode name="A"><Transform><Translation x="1" y="0" z="0" units="degree"/></Transform>'
-         '</RobotNode>', "length unit"),
-        ('<RobotNode name="A"><Transform><DH a="1" units="furlong"/></Transform></RobotNode>',
-         "unknown unit 'furlong'"),
-        ('<RobotNode name="A"><Transform><RollPitchYaw roll="1" pitch="0" yaw="0"/></Transform></RobotNode>',
-         "no unit attribute"),
-        ('<RobotNode name="A"><Transform><Shear x="1"/></Transform></RobotNode>', "unknown element <Shear>"),
-        ('<RobotNode name="A"><Transform><Translation x="1" y="0"/></Transform></RobotNode>',
-         "missing the attribute 'z'"),
-        ('<RobotNode name="A"><Transform><Translation x="one" y="0" z="0"/></Transform></RobotNode>',
-         "x='one' is not a number"),
-        ('<RobotNode name="A"><Joint type="prismatic"><TranslationDirection x="0" y="0" z="2"/></Joint>'
-         '</RobotNode>', "not a unit vector"),
-        ('<RobotNode name="A"><Joint type="prismatic"/></RobotNode>', "without <TranslationDirection>"),
-        ('<RobotNode name="A"><Joint type="revolute"><PropagateJointValue name="B"/></Joint></RobotNode>',
-         "PropagateJointValue"),
-        ('<RobotNode name="A"><Joint type="spherical"/></RobotNode>', "unsupported joint type 'spherical'"),
-        ('<RobotNode name="A"><Joint type="revolute"><Axis x="0" y="0" z="0"/></Joint></RobotNode>',
-         "zero vector"),
-        ('<RobotNode name="A"><Joint type="revolute"><Limits unit="degree" lo="10" hi="-10"/></Joint>'
-         '</RobotNode>', "lo=.* > hi="),
-        ('<RobotNode name="A"><Transform><Matrix4x4><row1 c1="2" c2="0" c3="0" c4="0"/></Matrix4x4>'
-         '</Transform></RobotNode>', "not a rotation"),
+        (
+            RA + '<Joint type="revolute"><Limits unit="kg" lo="0" hi="1"/></Joint></RobotNode>',
+            "units 'kg'; expected degree or radian",
+        ),
+        (
+            RA + '<Joint type="revolute"><Limits lo="0" hi="1"/></Joint></RobotNode>',
+            "<Limits> has no unit",
+        ),
+        (
+            RA + '<Joint type="prismatic"><TranslationDirection x="0" y="0" z="1"/>'
+            '<Limits unit="degree" lo="0" hi="1"/></Joint></RobotNode>',
+            "expected mm or m",
+        ),
+        (
+            RA + '<Transform><Translation x="1" y="0" z="0" units="degree"/></Transform>'
+            "</RobotNode>",
+            "length unit",
+        ),
+        (
+            RA + '<Transform><DH a="1" units="furlong"/></Transform></RobotNode>',
+            "unknown unit 'furlong'",
+        ),
+        (
+            RA + '<Transform><RollPitchYaw roll="1" pitch="0" yaw="0"/></Transform></RobotNode>',
+            "no unit attribute",
+        ),
+        (
+            RA + '<Transform><Shear x="1"/></Transform></RobotNode>',
+            "unknown element <Shear>",
+        ),
+        (
+            RA + '<Transform><Translation x="1" y="0"/></Transform></RobotNode>',
+            "missing the attribute 'z'",
+        ),
+        (
+            RA + '<Transform><Translation x="one" y="0" z="0"/></Transform></RobotNode>',
+            "x='one' is not a number",
+        ),
+        (
+            RA + '<Joint type="prismatic"><TranslationDirection x="0" y="0" z="2"/></Joint>'
+            "</RobotNode>",
+            "not a unit vector",
+        ),
+        (
+            '<RobotNode name="A"><Joint type="prismatic"/></RobotNode>',
+            "without <TranslationDirection>",
+        ),
+        (
+            RA + '<Joint type="revolute"><PropagateJointValue name="B"/></Joint></RobotNode>',
+            "PropagateJointValue",
+        ),
+        (
+            '<RobotNode name="A"><Joint type="spherical"/></RobotNode>',
+            "unsupported joint type 'spherical'",
+        ),
+        (
+            RA + '<Joint type="revolute"><Axis x="0" y="0" z="0"/></Joint></RobotNode>',
+            "zero vector",
+        ),
+        (
+            RA + '<Joint type="revolute"><Limits unit="degree" lo="10" hi="-10"/></Joint>'
+            "</RobotNode>",
+            "lo=.* > hi=",
+        ),
+        (
+            RA + '<Transform><Matrix4x4><row1 c1="2" c2="0" c3="0" c4="0"/></Matrix4x4>'
+            "</Transform></RobotNode>",
+            "not a rotation",
+        ),
         ('<RobotNode name="A"><Wheels/></RobotNode>', "unknown element <Wheels> in <RobotNode>"),
-        ('<RobotNode name="A"><Child name="B"/><Child name="C"/></RobotNode><RobotNode name="B">'
-         '<Child name="C"/></RobotNode><RobotNode name="C"/>', "child of both"),
+        (
+            '<RobotNode name="A"><Child name="B"/><Child name="C"/></RobotNode><RobotNode name="B">'
+            '<Child name="C"/></RobotNode><RobotNode name="C"/>',
+            "child of both",
+        ),
     ],
 )
 def test_clear_errors(tmp_path, body, match):
@@ -422,8 +521,13 @@ def test_clear_errors(tmp_path, body, match):
 def test_file_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="nope.xml"):
         tree_from_simox(tmp_path / "nope.xml")
-    p = _write(tmp_path, _robot('<RobotNode name="A"><ChildFromRobot><File>sub/missing.xml</File>'
-                                "</ChildFromRobot></RobotNode>"))  # fmt: skip
+    p = _write(
+        tmp_path,
+        _robot(
+            '<RobotNode name="A"><ChildFromRobot><File>sub/missing.xml</File>'
+            "</ChildFromRobot></RobotNode>"
+        ),
+    )
     with pytest.raises(FileNotFoundError, match="missing.xml"):
         tree_from_simox(p)
     _write(tmp_path, "<Robot RootNode='A'><RobotNode name='A'>", "broken.xml")
@@ -432,10 +536,21 @@ def test_file_errors(tmp_path):
     _write(tmp_path, "<Scene/>", "scene.xml")
     with pytest.raises(ValueError, match="expected <Robot>"):
         tree_from_simox(tmp_path / "scene.xml")
-    a = _write(tmp_path, _robot('<RobotNode name="A"><ChildFromRobot><File>b.xml</File></ChildFromRobot>'
-                                "</RobotNode>"), "a.xml")  # fmt: skip
-    _write(tmp_path, _robot('<RobotNode name="B"><ChildFromRobot><File>a.xml</File></ChildFromRobot>'
-                            "</RobotNode>", root="B"), "b.xml")  # fmt: skip
+    a = _write(
+        tmp_path,
+        _robot(
+            '<RobotNode name="A"><ChildFromRobot><File>b.xml</File></ChildFromRobot></RobotNode>'
+        ),
+        "a.xml",
+    )
+    _write(
+        tmp_path,
+        _robot(
+            '<RobotNode name="B"><ChildFromRobot><File>a.xml</File></ChildFromRobot></RobotNode>',
+            root="B",
+        ),
+        "b.xml",
+    )
     with pytest.raises(ValueError, match="cycle"):
         tree_from_simox(a)
     empty = tmp_path / "empty"
@@ -446,7 +561,9 @@ def test_file_errors(tmp_path):
     two.mkdir()
     _write(two, _robot('<RobotNode name="A"/>'), "left.xml")
     _write(two, _robot('<RobotNode name="A"/>'), "right.xml")
-    with pytest.raises(ValueError, match=r"several top-level Simox robot files \['left.xml', 'right.xml'\]"):
+    with pytest.raises(
+        ValueError, match=r"several top-level Simox robot files \['left.xml', 'right.xml'\]"
+    ):
         find_simox_robot_file(two)
     _write(two, _robot('<RobotNode name="A"/>'), "left_variant.xml")
     _write(two, _robot('<RobotNode name="A"/>'), "right.xml")
@@ -461,6 +578,7 @@ def _restore_right_angles(urdf_text):
     Replace each rpy value within 1e-9 of k * 15 deg by that exact multiple (a change of at most
     5e-10 rad), so that the reference can be compared at float64 precision.
     """
+
     def fix(m):
         out = []
         for v in m.group(1).split():
