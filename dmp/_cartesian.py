@@ -39,6 +39,7 @@ from ._dmp import (
     VARIANTS,
     _check_steps,
     _half_grid_forcing,
+    _stage_inputs,
     _trapezoid_weights,
     basis_centers_and_widths,
     fit_weights,
@@ -301,9 +302,7 @@ def _rollout_orientation_jit(cdmp, q0, qg, tau, w0, dt, num_steps, integrator):
         en = eta + dt * a
         return (exp_mul(dt * en / tau, q), en), (q, eta / tau, a / tau)
 
-    inputs = (
-        x[0:-1:2], x[1::2], x[2::2], f[0:-1:2], f[1::2], f[2::2], pr[0:-1:2], pr[1::2], pr[2::2]
-    )
+    inputs = _stage_inputs(x, f, pr)
     step = step_rkmk if integrator == "rk4" else step_euler
     _, (qs, ws, wds) = jax.lax.scan(step, (q0, tau * w0), inputs)
     return qs, ws, wds

@@ -460,6 +460,14 @@ def _half_grid_forcing(dmp: DMP, num_steps: int, dt, tau, scaling: GoalScaling):
     return x, f, p
 
 
+def _stage_inputs(x, f, p):
+    """Per step: the values at t, t + dt/2, t + dt from the half grid (2n + 1 points)."""
+    def stages(a):
+        return a[0:-1:2], a[1::2], a[2::2]
+
+    return (*stages(x), *stages(f), *stages(p))
+
+
 def _rk4_linear_coefficients(k, az, tau, h):
     """One RK4 step of ``s' = A s + b u(t)``, ``s = (y, z)``, multiplied out.
 
@@ -468,17 +476,27 @@ def _rk4_linear_coefficients(k, az, tau, h):
     ``s' = P s + h/6 [(I + hA + (hA)^2/2 + (hA)^3/4) b u0 + (4I + 2hA + (hA)^2/2) b um + b u1]``
     with ``P = I + hA + (hA)^2/2 + (hA)^3/6 + (hA)^4/24``.
     """
-    a = jnp.stack([jnp.stack([0.0 * tau, 1.0 / tau]), jnp.stack([-k / tau, -az / tau])])
-    ha = h * a
-    eye = jnp.eye(2, dtype=ha.dtype)
-    ha2 = ha @ ha
-    ha3 = ha2 @ ha
-    phi = eye + ha + ha2 / 2.0 + ha3 / 6.0 + ha3 @ ha / 24.0
-    b = jnp.stack([0.0 * tau, 1.0 / tau])
-    g0 = (h / 6.0) * ((eye + ha + ha2 / 2.0 + ha3 / 4.0) @ b)
-    gm = (h / 6.0) * ((4.0 * eye + 2.0 * ha + ha2 / 2.0) @ b)
-    g1 = (h / 6.0) * b
-    return phi, g0, gm, g1
+    # 2 x 2 algebra on scalars (a, b, c, d) = [[a, b], [c, d]]: no tiny matmul kernels
+    def mul(p, q):
+        return (p[0] * q[0] + p[1] * q[2], p[0] * q[1] + p[1] * q[3],
+                p[2] * q[0] + p[3] * q[2], p[2] * q[1] + p[3] * q[3])  # fmt: skip
+
+    def lin(*terms):  # sum of coefficient * matrix
+        return tuple(sum(c * m[i] for c, m in terms) for i in range(4))
+
+    eye = (1.0, 0.0, 0.0, 1.0)
+    ha = (0.0 * tau, h / tau, -k * h / tau, -az * h / tau)
+    ha2 = mul(ha, ha)
+    ha3 = mul(ha2, ha)
+    ha4 = mul(ha3, ha)
+    phi = lin((1.0, eye), (1.0, ha), (0.5, ha2), (1.0 / 6.0, ha3), (1.0 / 24.0, ha4))
+    m0 = lin((1.0, eye), (1.0, ha), (0.5, ha2), (0.25, ha3))
+    mm = lin((4.0, eye), (2.0, ha), (0.5, ha2))
+    bz = h / (6.0 * tau)  # (h / 6) * b has components (0, h / (6 tau)): take the 2nd column
+    g0 = (m0[1] * bz, m0[3] * bz)
+    gm = (mm[1] * bz, mm[3] * bz)
+    g1 = (0.0 * tau, bz)
+    return (phi[:2], phi[2:]), g0, gm, g1
 
 
 def rollout(
@@ -570,13 +588,11 @@ def _rollout_jit(dmp, start, goal, tau, yd0, dt, couplings, num_steps, integrato
         y, z = carry
         x0, xm, x1, f0, fm, f1, p0, pm, p1 = inp
         u0, um, u1 = drive(x0, f0, p0), drive(xm, fm, pm), drive(x1, f1, p1)
-        yn = phi[0, 0] * y + phi[0, 1] * z + g0[0] * u0 + gm[0] * um + g1[0] * u1
-        zn = phi[1, 0] * y + phi[1, 1] * z + g0[1] * u0 + gm[1] * um + g1[1] * u1
+        yn = phi[0][0] * y + phi[0][1] * z + g0[0] * u0 + gm[0] * um + g1[0] * u1
+        zn = phi[1][0] * y + phi[1][1] * z + g0[1] * u0 + gm[1] * um + g1[1] * u1
         return (yn, zn), (y, z / tau, (u0 - k * y - az * z) / (tau * tau))
 
-    inputs = (
-        x[0:-1:2], x[1::2], x[2::2], f[0:-1:2], f[1::2], f[2::2], p[0:-1:2], p[1::2], p[2::2]
-    )
+    inputs = _stage_inputs(x, f, p)
     if integrator == "euler":
         step = step_euler
     elif couplings:

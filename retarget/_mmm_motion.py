@@ -14,9 +14,12 @@ root pose and the joint angles of the MMM reference model over time. Two XML for
   ``<JointVelocity>`` / ``<JointAcceleration>``.
 
 Units. Files store the root position in millimetres, angles in radians and time in seconds; an
-:class:`MMMMotion` holds metres (``value_mm / 1000``), radians and seconds. The model processor's
-``<Height>`` is the body height in metres and ``<Mass>`` the body mass in kg (the Winter processor
-scales the height-normalised reference model, ``mmm.xml`` at 1000 mm, to that height).
+:class:`MMMMotion` holds metres, radians and seconds. Millimetres become metres on the decimal
+text ("914.742" -> float("914.742e-3"), the double nearest 0.914742 m) and metres are written as
+their shortest decimal with the point moved, so the conversion is exact both ways. The model
+processor's ``<Height>`` is the body height in metres and ``<Mass>`` the body mass in kg (the
+Winter processor scales the height-normalised reference model, ``mmm.xml`` at 1000 mm, to that
+height).
 
 Root rotation. ``RootRotation`` is roll, pitch, yaw (rad) of the model root (pelvis) in the world,
 ``R = Rz(yaw) Ry(pitch) Rx(roll)``: rotations about the fixed world x, y, z axes in that order,
@@ -72,7 +75,9 @@ from ._xml import (
 )
 
 MM_PER_M = 1000.0
-"""Millimetres per metre: positions in MMM files are mm, an :class:`MMMMotion` holds metres."""
+"""Millimetres per metre: positions in MMM files are mm, an :class:`MMMMotion` holds metres
+(converted on the decimal text, exactly: "914.742" mm is float("0.914742") m)."""
+_MM_EXP = 3  # mm = m * 10**3
 
 ROOT_ROTATION_CONVENTION = "rpy"
 """``root_rotation`` is (roll, pitch, yaw) in rad with R = Rz(yaw) Ry(pitch) Rx(roll), the
@@ -243,7 +248,7 @@ def validate_mmm_motion(motion: MMMMotion) -> MMMMotion:
         k = int(np.argmax(steps <= 0))
         raise ValueError(
             f"MMMMotion.timestamps must be strictly increasing, frame {k + 1} has "
-            f"{t[k + 1]!r} after {t[k]!r}"
+            f"{float(t[k + 1])} after {float(t[k])}"
         )
     n = len(t)
     pos = _as_array(motion.root_position, (n, 3), "root_position")
@@ -361,7 +366,7 @@ def _time_order(t: np.ndarray, where: str) -> np.ndarray | None:
     ts = t[order]
     dup = np.flatnonzero(np.diff(ts) == 0)
     if len(dup):
-        raise ValueError(f"{where}: timestep {ts[dup[0]]!r} occurs more than once")
+        raise ValueError(f"{where}: timestep {float(ts[dup[0]])} occurs more than once")
     return order
 
 
@@ -384,7 +389,9 @@ def _tcp_from_measurements(
         for n in names:
             per_name[n].append(got[n])
     return {
-        n: frame_values(v, 3, where=where, field=f"{tag} {n!r}", frame_label=label) / MM_PER_M
+        n: frame_values(
+            v, 3, where=where, field=f"{tag} {n!r}", frame_label=label, exponent=-_MM_EXP
+        )
         for n, v in per_name.items()
     }
 
@@ -435,8 +442,8 @@ def _read_v2(motion_el: ET.Element, where: str) -> dict[str, Any]:
         times.append(("ModelPose", _timesteps([m.get("timestep") for m in ms], where, label)))
         out["root_position"] = frame_values(
             [m.findtext("RootPosition") for m in ms], 3, where=where, field="RootPosition",
-            frame_label=label,
-        ) / MM_PER_M  # fmt: skip
+            frame_label=label, exponent=-_MM_EXP,
+        )  # fmt: skip
         out["root_rotation"] = frame_values(
             [m.findtext("RootRotation") for m in ms], 3, where=where, field="RootRotation",
             frame_label=label,
@@ -478,6 +485,7 @@ def _read_v2(motion_el: ET.Element, where: str) -> dict[str, Any]:
         times.append((TCP_TARGET_SENSOR_TYPE, tcp_t))
         tcp = _tcp_from_measurements(ms, "TargetPosition", tnames, where, label)
 
+    orders = [_time_order(ti, f"{where}: {label} sensor") for label, ti in times]
     ref_label, t = times[0]
     for label, other in times[1:]:
         if len(other) != len(t) or not np.array_equal(np.sort(other), np.sort(t)):
@@ -485,8 +493,7 @@ def _read_v2(motion_el: ET.Element, where: str) -> dict[str, Any]:
                 f"{where}: the {label} sensor has {len(other)} measurements at other timesteps "
                 f"than the {ref_label} sensor ({len(t)}); one motion needs one time base"
             )
-    for i, (label, ti) in enumerate(times):
-        order = _time_order(ti, f"{where}: {label} sensor")
+    for i, ((label, ti), order) in enumerate(zip(times, orders)):
         if order is None:
             continue
         if i == 0:
@@ -535,7 +542,7 @@ def _read_legacy(motion_el: ET.Element, where: str) -> dict[str, Any]:
                 continue
             if c.tag in _KNOWN_LEGACY_FRAME and c.tag not in seen:
                 seen.add(c.tag)
-                fields[c.tag].append(c.text)
+                fields[c.tag].append(c.text or "")  # empty element: present, no values
             else:
                 rest.append(raw_xml(c))
         for k in _KNOWN_LEGACY_FRAME - seen - {TCP_TARGET_SENSOR_TYPE}:
@@ -568,8 +575,9 @@ def _read_legacy(motion_el: ET.Element, where: str) -> dict[str, Any]:
         for key in ("RootPosition", "RootRotation"):
             present(key, True)
         out["root_position"] = frame_values(
-            fields["RootPosition"], 3, where=where, field="RootPosition", frame_label=label
-        ) / MM_PER_M  # fmt: skip
+            fields["RootPosition"], 3, where=where, field="RootPosition", frame_label=label,
+            exponent=-_MM_EXP,
+        )  # fmt: skip
         out["root_rotation"] = frame_values(
             fields["RootRotation"], 3, where=where, field="RootRotation", frame_label=label
         )
@@ -707,7 +715,7 @@ def _v2_motion_xml(m: MMMMotion) -> list[str]:
         for i, t in enumerate(ts):
             lines += [
                 f'\t\t\t\t\t<Measurement timestep="{t}">',
-                f"\t\t\t\t\t\t<RootPosition>{scaled_tokens(m.root_position[i], MM_PER_M)}"
+                f"\t\t\t\t\t\t<RootPosition>{scaled_tokens(m.root_position[i], _MM_EXP)}"
                 "</RootPosition>",
                 f"\t\t\t\t\t\t<RootRotation>{float_tokens(m.root_rotation[i])}</RootRotation>",
                 "\t\t\t\t\t</Measurement>",
@@ -746,7 +754,7 @@ def _v2_motion_xml(m: MMMMotion) -> list[str]:
             lines.append(f'\t\t\t\t\t<Measurement timestep="{t}">')
             lines += [
                 f"\t\t\t\t\t\t<TargetPosition{attrs({'name': k})}>"
-                f"{scaled_tokens(v[i], MM_PER_M)}</TargetPosition>"
+                f"{scaled_tokens(v[i], _MM_EXP)}</TargetPosition>"
                 for k, v in m.tcp_targets.items()
             ]
             lines.append("\t\t\t\t\t</Measurement>")
@@ -782,7 +790,7 @@ def _legacy_motion_xml(m: MMMMotion) -> list[str]:
         lines += ["\t\t\t<MotionFrame>", f"\t\t\t\t<Timestep>{float_token(t)}</Timestep>"]
         if root:
             lines += [
-                f"\t\t\t\t<RootPosition>{scaled_tokens(m.root_position[i], MM_PER_M)}"
+                f"\t\t\t\t<RootPosition>{scaled_tokens(m.root_position[i], _MM_EXP)}"
                 "</RootPosition>",
                 f"\t\t\t\t<RootRotation>{float_tokens(m.root_rotation[i])}</RootRotation>",
             ]
@@ -796,7 +804,7 @@ def _legacy_motion_xml(m: MMMMotion) -> list[str]:
                 )
         lines += [
             f"\t\t\t\t<{TCP_TARGET_SENSOR_TYPE}{attrs({'name': k})}>"
-            f"{scaled_tokens(v[i], MM_PER_M)}</{TCP_TARGET_SENSOR_TYPE}>"
+            f"{scaled_tokens(v[i], _MM_EXP)}</{TCP_TARGET_SENSOR_TYPE}>"
             for k, v in m.tcp_targets.items()
         ]
         if frame_extra is not None:
@@ -841,7 +849,8 @@ def write_mmm(
     """Write one or several motions to an MMM motion XML file.
 
     Positions are written in mm, angles in rad, with the shortest decimals that read back to the
-    same float64 (a read -> write -> read round trip is exact). Writing ``"2.0"`` drops what the
+    same float64 (a read -> write -> read round trip is exact, and so is write -> read of any
+    finite motion). Writing ``"2.0"`` drops what the
     v2.0 form has no place for: legacy joint velocities/accelerations and other per-frame legacy
     elements; writing ``"legacy"`` drops other v2.0 sensors (kept raw in ``extra["sensors"]``).
 

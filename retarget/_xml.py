@@ -2,9 +2,11 @@
 
 Numbers are read with correctly rounded decimal-to-binary conversion (NumPy / Python ``float``)
 and written with the shortest decimal string that reads back to the same float64, so a file
-read -> written -> read gives bit-identical arrays. Values stored in the file in another unit
-(millimetres) are written with the shortest string ``s`` for which ``float(s) / scale`` gives
-back the value in SI units exactly, which is how the readers convert them.
+read -> written -> read gives bit-identical arrays. Values stored in another decimal unit
+(millimetres) are converted on the decimal text, by moving the decimal exponent: "914.742" mm
+reads as float("914.742e-3") m (the double nearest 0.914742, which ``914.742 / 1000`` is not
+always), and a float in metres is written as its shortest decimal with the point moved, which
+reads back exactly for every float.
 """
 
 from __future__ import annotations
@@ -12,8 +14,10 @@ from __future__ import annotations
 import math
 import os
 import pathlib
+import re
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Mapping, Sequence
+from decimal import Decimal
 from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
@@ -72,42 +76,43 @@ def float_tokens(values: Iterable[float]) -> str:
     return " ".join(float_token(v) for v in values)
 
 
-def scaled_token(x: float, scale: float) -> str:
-    """Shortest decimal ``s`` with ``float(s) / scale == x`` (e.g. metres ``x`` written in mm).
+def shift_decimal(token: str, exponent: int) -> str:
+    """The decimal ``token`` times 10**exponent as a decimal string (exact: the exponent moves)."""
+    head, _, exp = token.lower().partition("e")
+    return f"{head}e{int(exp or 0) + exponent}"
 
-    Such an ``s`` exists for every ``x`` that was read as ``float(s0) / scale`` (so file -> read ->
-    write -> read is exact). For other values (computed in SI units), the nearest candidates
-    around ``x * scale`` are tried; if none divides back exactly (possible where the grid of
-    ``x * scale`` is coarser than that of ``x``), the closest one is used, an error below one unit
-    in the last place of ``x``.
+
+def scaled_token(x: float, exponent: int) -> str:
+    """Decimal string of ``x * 10**exponent`` that reads back to ``x`` exactly.
+
+    The shortest decimal of ``x`` (``repr``) with its decimal point moved, so reading it with
+    :func:`shift_decimal` by ``-exponent`` gives back ``x`` bit for bit for every finite float
+    (metres written as millimetres: ``exponent=3``). Plain notation for magnitudes in [1e-4, 1e16),
+    otherwise ``1.5e-05`` style, as ``repr`` and C++ streams write.
     """
     if not math.isfinite(x):
         raise ValueError(f"cannot write the non-finite number {x!r}")
-    y = x * scale
-    for digits in range(1, 18):
-        s = f"{y:.{digits}g}"
-        if float(s) / scale == x:
-            return float_token(float(s))
-    best, best_err = y, abs(y / scale - x)
-    up = down = y
-    for _ in range(8):
-        up, down = math.nextafter(up, math.inf), math.nextafter(down, -math.inf)
-        for cand in (up, down):
-            err = abs(cand / scale - x)
-            if err == 0.0:
-                return float_token(cand)
-            if err < best_err:
-                best, best_err = cand, err
-    return float_token(best)
+    d = Decimal(repr(float(x))).scaleb(exponent).normalize()
+    if d.is_zero():
+        return "-0" if math.copysign(1.0, x) < 0 else "0"
+    if -4 <= d.adjusted() < 16:
+        return format(d, "f")
+    return re.sub(r"e([+-])(\d)$", r"e\g<1>0\2", format(d, "e"))
 
 
-def scaled_tokens(values: Iterable[float], scale: float) -> str:
+def scaled_tokens(values: Iterable[float], exponent: int) -> str:
     """Space-separated :func:`scaled_token` of each value."""
-    return " ".join(scaled_token(v, scale) for v in values)
+    return " ".join(scaled_token(v, exponent) for v in values)
 
 
 def frame_values(
-    texts: Sequence[str | None], width: int, *, where: str, field: str, frame_label: str = "frame"
+    texts: Sequence[str | None],
+    width: int,
+    *,
+    where: str,
+    field: str,
+    frame_label: str = "frame",
+    exponent: int = 0,
 ) -> np.ndarray:
     """Parse one whitespace-separated row of ``width`` finite numbers per frame.
 
@@ -117,6 +122,9 @@ def frame_values(
         where: the file and motion, for the error messages.
         field: the element name ("JointPosition").
         frame_label: what a row is called in the messages ("frame", "measurement").
+        exponent: return the file values times 10**exponent, converted exactly from the decimal
+            text (``-3``: millimetres in the file, metres returned, the float nearest the
+            decimal value in metres).
 
     Returns:
         float64 array (len(texts), width).
@@ -149,6 +157,9 @@ def frame_values(
         raise ValueError(
             f"{where}: {frame_label} {i}: {field} value {j} is {rows[i][j]!r}, not finite"
         )
+    if exponent:
+        arr = np.array([float(shift_decimal(tok, exponent)) for tok in flat], dtype=np.float64)
+        arr = arr.reshape(len(rows), width)
     return arr
 
 

@@ -9,6 +9,7 @@ cameras move together), or built from two independently posed cameras (eyes with
 in which case points come out in the common world frame of the two cameras.
 """
 
+import functools
 import math
 
 import equinox as eqx
@@ -347,28 +348,29 @@ def _gauss_newton_step(_, carry):
     return rig, a, b, jnp.where(better, cand, p)
 
 
+def _gradient_one(p: Array, rig: StereoRig, a: Array, b: Array) -> Array:
+    """Gradient ``J^T r`` of half the squared reprojection error."""
+    J, r = _jacobian_and_residuals(rig, p, a, b)
+    return J.T @ r
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
 def _refine_one(rig: StereoRig, X0: Array, a: Array, b: Array, steps: int) -> Array:
-    sg = jax.lax.stop_gradient
-    X = jax.lax.fori_loop(0, steps, _gauss_newton_step, (sg(rig), sg(a), sg(b), sg(X0)))[3]
-    # One Newton step with the exact Hessian H = J^T J + sum_i r_i d^2 r_i from the (constant)
-    # Gauss-Newton optimum. Its value is the optimum (the gradient J^T r vanishes there); its
-    # derivative is the implicit-function one, dX*/dtheta = -H^-1 d(J^T r)/dtheta, rather than
-    # that of the unrolled iterations.
-    jac_twice = lambda q: (_jacobian_and_residuals(rig, q, a, b),) * 2
-    d2r, (J, r) = jax.jacfwd(jac_twice, has_aux=True)(X)
-    d2r = d2r[0]  # (4, 3, 3)
-    g = J.T @ r
-    JtJ = J.T @ J
-    H = JtJ + jnp.einsum("i,ijk->jk", r, d2r)
-    eye = jnp.eye(3, dtype=H.dtype)
-    newton = X - jnp.linalg.solve(H + 1e-12 * jnp.abs(jnp.trace(H)) * eye, g)
-    # fallback if the exact-Hessian step does not keep the error (not converged, indefinite H):
-    # a Gauss-Newton step, whose derivative uses J^T J in place of H
-    gauss = X - jnp.linalg.solve(JtJ + 1e-12 * jnp.trace(JtJ) * eye, g)
-    r_newton = _residuals_one(rig, newton, a, b)
-    c_x = jnp.sum(r * r)
-    ok = jnp.all(jnp.isfinite(newton)) & (jnp.sum(r_newton * r_newton) <= c_x * (1 + 1e-9) + 1e-18)
-    return jnp.where(ok, newton, gauss)
+    return jax.lax.fori_loop(0, steps, _gauss_newton_step, (rig, a, b, X0))[3]
+
+
+@_refine_one.defjvp
+def _refine_one_jvp(steps, primals, tangents):
+    # Implicit function theorem at the optimum, where g(X*, theta) = J^T r = 0:
+    # dX* = -H^-1 (dg/dtheta . dtheta), H = dg/dX = J^T J + sum_i r_i d^2 r_i (exact Hessian).
+    # The iterations themselves are not differentiated and the start point has no influence.
+    rig, X0, a, b = primals
+    d_rig, _, d_a, d_b = tangents
+    X = _refine_one(rig, X0, a, b, steps)
+    H = jax.jacfwd(_gradient_one)(X, rig, a, b)
+    H = H + 1e-12 * jnp.abs(jnp.trace(H)) * jnp.eye(3, dtype=H.dtype)
+    _, dg = jax.jvp(lambda r_, a_, b_: _gradient_one(X, r_, a_, b_), (rig, a, b), (d_rig, d_a, d_b))
+    return X, -jnp.linalg.solve(H, dg)
 
 
 def triangulate_refined(
@@ -382,12 +384,12 @@ def triangulate_refined(
 
     Starts at :func:`triangulate` and takes ``steps`` Gauss-Newton steps on
     ``C(X) = |project_l(X) - x_l|^2 + |project_r(X) - x_r|^2`` (distortion included, Jacobians by
-    forward AD, 1e-12 relative damping, a step that raises the error is rejected), then one Newton
-    step with the exact Hessian. The iterations carry no derivatives: the last step gives the
-    implicit-function derivative ``dX*/dtheta = -H^-1 d(grad C)/dtheta`` with respect to the pixels
-    and the rig parameters. Without distortion the minimiser is the "optimal" triangulation of
-    Hartley and Sturm (``cv2.correctMatches`` followed by ``cv2.triangulatePoints``). Fixed step
-    count: jittable, vmappable and differentiable.
+    forward AD, 1e-12 relative damping, a step that raises the error is rejected). The iterations
+    carry no derivatives: a custom JVP gives the implicit-function derivative
+    ``dX*/dtheta = -H^-1 d(grad C)/dtheta`` (exact Hessian ``H``) with respect to the pixels and
+    the rig parameters, for forward and reverse mode. Without distortion the minimiser is the
+    "optimal" triangulation of Hartley and Sturm (``cv2.correctMatches`` followed by
+    ``cv2.triangulatePoints``). Fixed step count: jittable, vmappable and differentiable.
 
     Args:
         rig: the stereo rig.
@@ -402,6 +404,6 @@ def triangulate_refined(
     xr = jnp.asarray(pixels_right, dtype=rig.right.intrinsics.dtype)
     _check_pixels(xl, "pixels_left")
     _check_pixels(xr, "pixels_right")
-    X0 = triangulate(rig, xl, xr)
+    X0 = jax.lax.stop_gradient(triangulate(rig, xl, xr))
     one = lambda X, a, b: _refine_one(rig, X, a, b, steps)
     return jnp.vectorize(one, signature="(3),(2),(2)->(3)")(X0, xl, xr)

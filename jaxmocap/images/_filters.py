@@ -1,0 +1,112 @@
+"""Separable image filters written as shifted slices (XLA fuses them into a few loops).
+
+On these CPUs a 9x9 dilation as 9 shifted maxima per axis took 0.3 ms for a 640x480 stereo pair,
+a separable ``lax.reduce_window`` 0.7-3 ms and a single 9x9 ``reduce_window`` 90-150 ms
+(benchmarks/images.py measures them). Border handling follows OpenCV's defaults: ``cv2.dilate``
+ignores pixels outside the image (its default border value is the minimum), ``cv2.Sobel`` mirrors
+without repeating the edge pixel (``BORDER_REFLECT_101``, NumPy's ``"reflect"``).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jax import lax
+from jaxtyping import Array, ArrayLike, Bool, Float, Num, UInt8
+
+
+def _check_2d(x: Array, name: str) -> None:
+    if x.ndim != 2:
+        raise ValueError(f"{name} must be a single-channel image (H, W); got shape {x.shape}")
+
+
+def _check_size(size: int) -> int:
+    if isinstance(size, bool) or int(size) != size or size < 1 or size % 2 == 0:
+        raise ValueError(f"filter size must be a positive odd integer; got {size!r}")
+    return int(size)
+
+
+def _max_along(x: Array, axis: int, size: int, fill) -> Array:
+    """Running maximum over a centred window of ``size`` along ``axis`` (outside = ``fill``)."""
+    r = size // 2
+    n = x.shape[axis]
+    pad = [(0, 0)] * x.ndim
+    pad[axis] = (r, r)
+    p = jnp.pad(x, pad, constant_values=fill)
+    out = lax.slice_in_dim(p, 0, n, axis=axis)
+    for i in range(1, size):
+        out = jnp.maximum(out, lax.slice_in_dim(p, i, i + n, axis=axis))
+    return out
+
+
+def dilate(image: Num[ArrayLike, "H W"], size: int = 9) -> Num[Array, "H W"]:
+    """Grey-level (or binary) dilation with a ``size`` x ``size`` square, separably.
+
+    Equals ``cv2.dilate(image, np.ones((size, size)))`` with OpenCV's default border (pixels
+    outside the image never win): a ``size`` x 1 maximum followed by a 1 x ``size`` maximum.
+
+    Args:
+        image: single-channel image (bool, integer or float).
+        size: odd side length of the square structuring element (static).
+
+    Returns:
+        The dilated image, same dtype.
+    """
+    x = jnp.asarray(image)
+    _check_2d(x, "image")
+    size = _check_size(size)
+    if size == 1:
+        return x
+    if x.dtype == jnp.bool_:
+        fill = False
+    elif jnp.issubdtype(x.dtype, jnp.integer):
+        fill = jnp.iinfo(x.dtype).min
+    else:
+        fill = -jnp.inf
+    return _max_along(_max_along(x, 0, size, fill), 1, size, fill)
+
+
+def sobel(gray: UInt8[ArrayLike, "H W"]) -> tuple[Float[Array, "H W"], Float[Array, "H W"]]:
+    """3x3 Sobel derivatives ``(d/dx, d/dy)`` as ``cv2.Sobel(gray, cv2.CV_32F, 1, 0)`` and
+    ``(..., 0, 1)``: kernels ``[1, 2, 1]^T [-1, 0, 1]`` and its transpose, ``BORDER_REFLECT_101``.
+
+    Args:
+        gray: single-channel image (any real dtype; computed in float32).
+
+    Returns:
+        ``(gx, gy)`` in float32 (x to the right, y down).
+    """
+    x = jnp.asarray(gray)
+    _check_2d(x, "gray")
+    H, W = x.shape
+    p = jnp.pad(x.astype(jnp.float32), 1, mode="reflect")
+    # smoothing [1, 2, 1] along one axis, central difference along the other
+    sy = p[0:H] + 2.0 * p[1 : H + 1] + p[2 : H + 2]  # (H, W + 2)
+    sx = p[:, 0:W] + 2.0 * p[:, 1 : W + 1] + p[:, 2 : W + 2]  # (H + 2, W)
+    gx = sy[:, 2 : W + 2] - sy[:, 0:W]
+    gy = sx[2 : H + 2] - sx[0:H]
+    return gx, gy
+
+
+def gradient_magnitude(gray: UInt8[ArrayLike, "H W"]) -> Float[Array, "H W"]:
+    """``sqrt(gx^2 + gy^2)`` of :func:`sobel` (``cv2.magnitude`` of the two Sobel images)."""
+    gx, gy = sobel(gray)
+    return jnp.sqrt(gx * gx + gy * gy)
+
+
+def integral_image(mask: Bool[ArrayLike, "H W"] | Num[ArrayLike, "H W"], dtype=jnp.float32):
+    """Summed-area table with a zero first row and column, as ``cv2.integral``.
+
+    ``S[y, x] = sum(mask[:y, :x])``, shape ``(H + 1, W + 1)``; the sum over the box of rows
+    ``y0..y1-1`` and columns ``x0..x1-1`` is ``S[y1, x1] - S[y0, x1] - S[y1, x0] + S[y0, x0]``.
+
+    Args:
+        mask: single-channel image.
+        dtype: accumulation dtype (float32 is exact for 0/1 masks up to 2^24 pixels).
+
+    Returns:
+        The table.
+    """
+    x = jnp.asarray(mask)
+    _check_2d(x, "mask")
+    s = jnp.cumsum(jnp.cumsum(x.astype(dtype), axis=0), axis=1)
+    return jnp.pad(s, ((1, 0), (1, 0)))

@@ -1,0 +1,29 @@
+"""The arm tracker of Azad et al. (2008): one annealed particle filter per arm with prioritized
+fusion (Algorithm 1), adaptive noise, adaptive shoulder position and IK sampling (Algorithm 2)."""
+
+from ._config import TrackerConfig as TrackerConfig
+from ._filter import (
+    ArmInfo as ArmInfo,
+    ArmObservation as ArmObservation,
+    ArmParams as ArmParams,
+    ArmState as ArmState,
+    arm_params as arm_params,
+    arm_step as arm_step,
+    init_arm_state as init_arm_state,
+    particle_errors as particle_errors,
+    systematic_resample as systematic_resample,
+)
+from ._likelihood import (
+    bilinear_lookup as bilinear_lookup,
+    edge_error as edge_error,
+    fuse as fuse,
+    fuse_prioritized as fuse_prioritized,
+    fuse_product as fuse_product,
+)
+from ._tracker import (
+    FrameObservation as FrameObservation,
+    TrackerState as TrackerState,
+    init_tracker as init_tracker,
+    track_arms as track_arms,
+    tracker_step as tracker_step,
+)

@@ -1,0 +1,90 @@
+"""Configuration of the arm tracker: every paper parameter a named field with the paper's value."""
+
+from __future__ import annotations
+
+import equinox as eqx
+
+import kinematics as kin
+
+
+FUSIONS = ("prioritized", "product")
+NOISES = ("adaptive", "constant")
+SHOULDERS = ("adaptive", "static")
+
+
+class TrackerConfig(eqx.Module):
+    """Static configuration of the annealed arm particle filters (Azad et al. 2008).
+
+    All fields are static (hashable): a different value compiles a different program, so an
+    ablation is a config change, not a code change.
+    """
+
+    num_particles: int = eqx.field(static=True, default=150)
+    """Particles per arm (paper: 150)."""
+    num_runs: int = eqx.field(static=True, default=4)
+    """Annealing runs per frame (paper: 4: one mixed IK run then three normal runs)."""
+    ik_fraction: float = eqx.field(static=True, default=0.6)
+    """Share of the first run's particles drawn from Algorithm 2 (paper: 60 %)."""
+    ik_sampling: bool = eqx.field(static=True, default=True)
+    """Section VII on/off."""
+    fusion: str = eqx.field(static=True, default="prioritized")
+    """'prioritized' (Algorithm 1) or 'product' (conventional: exp(-(s_d e_d + s_g e_g)))."""
+    noise: str = eqx.field(static=True, default="adaptive")
+    """'adaptive' (Section V: noise proportional to the arm's edge error) or 'constant'."""
+    shoulder: str = eqx.field(static=True, default="adaptive")
+    """'adaptive' (Section VI: 3 offset DoF within a cuboid) or 'static' (offset fixed at 0)."""
+    t_d: float = eqx.field(static=True, default=0.030)
+    """Minimum radius of the distance constraint (m; paper: 30 mm)."""
+    s_g: float = eqx.field(static=True, default=10.0)
+    """Edge-cue weight 1 / (2 sigma_g^2) (paper: 10)."""
+    s_d: float = eqx.field(static=True, default=10.0)
+    """Distance-cue weight 1 / (2 sigma_d^2) (paper: 10)."""
+    cutoff: float = eqx.field(static=True, default=50.0)
+    """Cut-off of the normalised distance error (paper: 50)."""
+    min_prev_distance: float = eqx.field(static=True, default=0.005)
+    """Floor (m) on the previous frame's distance error used as divisor in Algorithm 1 step 4:
+    the paper divides by e_d^(t-1), which is 0 for a perfect estimate."""
+    reach_fraction: float = eqx.field(static=True, default=kin.REACH_FRACTION)
+    """Algorithm 2 step 2 clamp (paper: 0.95 (a + b))."""
+    alpha_left: tuple[float, float] = eqx.field(static=True, default=kin.ALPHA_BOUNDS_LEFT)
+    """Elbow-circle angle range for the left arm. The paper's [-0.2, pi] in its frame; our body
+    frame (x = subject's left) is the paper's turned by pi about y, so the range shifts by pi."""
+    alpha_right: tuple[float, float] = eqx.field(static=True, default=kin.ALPHA_BOUNDS_RIGHT)
+    """Elbow-circle angle range for the right arm (paper: [-pi, 0.2], shifted likewise)."""
+    contour_points: int = eqx.field(static=True, default=10)
+    """Points per silhouette line; 4 lines (upper arm, forearm) x 2 cameras per particle."""
+    angle_noise: float = eqx.field(static=True, default=0.25)
+    """Angle noise (rad) at edge error 1 (adaptive) or always (constant: times const_scale)."""
+    offset_noise: float = eqx.field(static=True, default=0.02)
+    """Shoulder-offset noise (m) at edge error 1."""
+    noise_floor: float = eqx.field(static=True, default=0.15)
+    """Adaptive noise never goes below this fraction of the full noise."""
+    constant_noise_scale: float = eqx.field(static=True, default=0.5)
+    """The constant-noise alternative uses this fraction of the full noise."""
+    anneal: tuple[float, ...] = eqx.field(static=True, default=(1.0, 0.6, 0.4, 0.25))
+    """Noise scale per annealing run (Deutscher et al. 2000: shrinking search each layer)."""
+    ik_noise: float = eqx.field(static=True, default=0.02)
+    """Small angle noise (rad) added to IK-sampled particles."""
+    elbow_min: float = eqx.field(static=True, default=-2.8)
+    """Elbow angle limits (theta4 <= 0, fully folded is not human)."""
+    elbow_max: float = eqx.field(static=True, default=0.0)
+
+    def __check_init__(self):
+        if self.fusion not in FUSIONS:
+            raise ValueError(f"TrackerConfig.fusion must be one of {FUSIONS}, got {self.fusion!r}")
+        if self.noise not in NOISES:
+            raise ValueError(f"TrackerConfig.noise must be one of {NOISES}, got {self.noise!r}")
+        if self.shoulder not in SHOULDERS:
+            raise ValueError(f"TrackerConfig.shoulder must be one of {SHOULDERS}, got {self.shoulder!r}")
+        if self.num_particles < 2 or self.num_runs < 1:
+            raise ValueError("TrackerConfig needs num_particles >= 2 and num_runs >= 1")
+        if not 0.0 <= self.ik_fraction <= 1.0:
+            raise ValueError(f"TrackerConfig.ik_fraction must be in [0, 1], got {self.ik_fraction}")
+        if len(self.anneal) < self.num_runs:
+            raise ValueError(f"TrackerConfig.anneal needs {self.num_runs} entries, got {len(self.anneal)}")
+        if self.contour_points < 1:
+            raise ValueError("TrackerConfig.contour_points must be >= 1")
+
+    @property
+    def num_ik_particles(self) -> int:
+        return int(round(self.ik_fraction * self.num_particles)) if self.ik_sampling else 0

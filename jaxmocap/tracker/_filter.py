@@ -1,0 +1,212 @@
+"""The annealed particle filter of one arm (Azad et al. 2008, Sections III-VII), vmapped over arms.
+
+State of one arm: 7 DoF per particle, ``s = (theta1, theta2, theta3, theta4, o_x, o_y, o_z)``:
+shoulder axis-angle, elbow angle and the adaptive shoulder offset (body frame). The shoulder is
+``head + R_b (default_shoulder + o)``; the head comes from the head tracker (hierarchical search,
+Section III).
+
+One frame = ``num_runs`` runs (annealing layers, Deutscher et al. 2000) of: resample by the last
+weights, diffuse with noise (Section V: proportional to the arm's edge error), in the first run
+replace ``ik_fraction`` of the particles by Algorithm-2 samples (Section VII), clamp to the joint
+space, weight by Algorithm 1.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.random as jr
+from jaxtyping import Array, Bool, Float, PRNGKeyArray
+
+import kinematics as kin
+
+from ..cameras import StereoRig, camera_center
+from ._config import TrackerConfig
+from ._likelihood import edge_error, fuse
+
+
+DOF = 7
+
+
+class ArmParams(eqx.Module):
+    """Per-arm constants (stacked with a leading axis of 2: left, right)."""
+
+    default_shoulder: Float[Array, "3"]
+    offset_min: Float[Array, "3"]
+    offset_max: Float[Array, "3"]
+    alpha_range: Float[Array, "2"]
+
+
+class ArmState(NamedTuple):
+    """Filter state of one arm (leading axis 2 when both arms are stacked)."""
+
+    particles: Float[Array, "P 7"]
+    log_weights: Float[Array, " P"]
+    estimate: Float[Array, " 7"]
+    e_d_prev: Float[Array, ""]
+    """Squared distance error (m^2) of the previous estimate (Algorithm 1 step 4)."""
+    e_g_prev: Float[Array, ""]
+    """Edge error of the previous estimate (drives the adaptive noise)."""
+
+
+class ArmObservation(NamedTuple):
+    """What one arm filter sees in one frame."""
+
+    gradients: Float[Array, "2 H W"]
+    """Gradient maps of the left and right image, in [0, 1]."""
+    head: Float[Array, "3"]
+    hand: Float[Array, "3"]
+    hand_measured: Bool[Array, ""]
+    base_rotation: Float[Array, "3 3"]
+
+
+class ArmInfo(NamedTuple):
+    """Per-frame output of one arm."""
+
+    estimate: Float[Array, " 7"]
+    shoulder: Float[Array, "3"]
+    elbow: Float[Array, "3"]
+    hand: Float[Array, "3"]
+    edge_error: Float[Array, ""]
+    distance_error: Float[Array, ""]
+    """|p_h - f_d(s)| of the estimate in metres (NaN-free; 0 when the hand is not measured)."""
+    ess: Float[Array, ""]
+    """Effective sample size of the last run's weights."""
+
+
+def arm_params(dims: kin.HumanBodyDimensions, config: TrackerConfig) -> ArmParams:
+    """Stacked (left, right) per-arm constants."""
+    return ArmParams(
+        default_shoulder=jnp.stack([dims.left_shoulder, dims.right_shoulder]),
+        offset_min=jnp.stack([dims.left_offset_min, dims.right_offset_min]),
+        offset_max=jnp.stack([dims.left_offset_max, dims.right_offset_max]),
+        alpha_range=jnp.array([config.alpha_left, config.alpha_right], dtype=dims.a.dtype),
+    )
+
+
+def systematic_resample(key: PRNGKeyArray, log_weights: Float[Array, " P"], num: int) -> Array:
+    """Systematic resampling: indices of ``num`` draws, one uniform offset for all."""
+    w = jax.nn.softmax(log_weights)
+    cdf = jnp.cumsum(w)
+    cdf = cdf / cdf[-1]
+    u = (jr.uniform(key, (), dtype=w.dtype) + jnp.arange(num, dtype=w.dtype)) / num
+    return jnp.clip(jnp.searchsorted(cdf, u, side="left"), 0, log_weights.shape[0] - 1)
+
+
+def _shoulder(p: ArmParams, obs: ArmObservation, offset: Array) -> Array:
+    return obs.head + obs.base_rotation @ (p.default_shoulder + offset)
+
+
+def arm_points(dims, p: ArmParams, obs: ArmObservation, s: Float[Array, " 7"]):
+    """Shoulder, elbow and hand of one configuration."""
+    shoulder = _shoulder(p, obs, s[4:])
+    elbow, hand = kin.arm_forward_kinematics(shoulder, obs.base_rotation, s[:4], dims.a, dims.b)
+    return shoulder, elbow, hand
+
+
+def particle_errors(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, obs: ArmObservation,
+                    s: Float[Array, " 7"]) -> tuple[Array, Array]:  # fmt: skip
+    """Algorithm 1 steps 1-2 for one particle: (e_g averaged over both cameras, e_d in m^2)."""
+    shoulder, elbow, hand = arm_points(dims, p, obs, s)
+    errs = []
+    for k, cam in enumerate((rig.left, rig.right)):
+        pts, valid = kin.arm_contour_points(dims, shoulder, elbow, hand, camera_center(cam),
+                                            config.contour_points)  # fmt: skip
+        ok = jnp.repeat(valid, config.contour_points)
+        errs.append(edge_error(obs.gradients[k], cam, pts.reshape(-1, 3), ok))
+    e_g = 0.5 * (errs[0] + errs[1])
+    e_d = jnp.sum((obs.hand - hand) ** 2)
+    return e_g, e_d
+
+
+def _noise_scale(config: TrackerConfig, e_g_prev: Array, run: int) -> Array:
+    if config.noise == "adaptive":
+        level = jnp.clip(e_g_prev, config.noise_floor, 1.0)
+    else:
+        level = jnp.asarray(config.constant_noise_scale, e_g_prev.dtype)
+    return config.anneal[run] * level
+
+
+def _clamp(config: TrackerConfig, p: ArmParams, s: Array) -> Array:
+    elbow = jnp.clip(s[..., 3:4], config.elbow_min, config.elbow_max)
+    if config.shoulder == "static":
+        off = jnp.zeros_like(s[..., 4:])
+    else:
+        off = jnp.clip(s[..., 4:], p.offset_min, p.offset_max)
+    return jnp.concatenate([s[..., :3], elbow, off], axis=-1)
+
+
+def _ik_particles(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation, offset: Array,
+                  key: PRNGKeyArray, n: int) -> Array:  # fmt: skip
+    """Section VII: ``n`` particles from Algorithm 2 with the measured hand, the shoulder from
+    the previous offset, and alpha uniform in the arm's range."""
+    ka, kn = jr.split(key)
+    alpha = jr.uniform(ka, (n,), dtype=offset.dtype, minval=p.alpha_range[0], maxval=p.alpha_range[1])
+    s = _shoulder(p, obs, offset)
+    theta = jax.vmap(
+        lambda a: kin.arm_inverse_kinematics(obs.base_rotation, s, obs.hand, dims.a, dims.b, a,
+                                             reach_fraction=config.reach_fraction)  # fmt: skip
+    )(alpha)
+    theta = theta + config.ik_noise * jr.normal(kn, theta.shape, theta.dtype)
+    return jnp.concatenate([theta, jnp.broadcast_to(offset, (n, 3))], axis=-1)
+
+
+def _sigma(config: TrackerConfig, dtype) -> Array:
+    off = 0.0 if config.shoulder == "static" else config.offset_noise
+    return jnp.array([config.angle_noise] * 4 + [off] * 3, dtype=dtype)
+
+
+def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: ArmState,
+             obs: ArmObservation, *, key: PRNGKeyArray) -> tuple[ArmState, ArmInfo]:  # fmt: skip
+    """One frame of one arm's annealed particle filter."""
+    n = config.num_particles
+    dtype = state.particles.dtype
+    sigma = _sigma(config, dtype)
+    evaluate = jax.vmap(lambda s: particle_errors(config, dims, rig, p, obs, s))
+    particles, log_w = state.particles, state.log_weights
+    keys = jr.split(key, config.num_runs)
+    for run in range(config.num_runs):
+        k_res, k_noise, k_ik = jr.split(keys[run], 3)
+        idx = systematic_resample(k_res, log_w, n)
+        parts = particles[idx]
+        scale = _noise_scale(config, state.e_g_prev, run)
+        parts = parts + scale * sigma * jr.normal(k_noise, parts.shape, dtype)
+        n_ik = config.num_ik_particles
+        if run == 0 and n_ik > 0:
+            ik = _ik_particles(config, dims, p, obs, state.estimate[4:], k_ik, n_ik)
+            mixed = parts.at[:n_ik].set(ik)
+            parts = jnp.where(obs.hand_measured, mixed, parts)
+        parts = _clamp(config, p, parts)
+        e_g, e_d = evaluate(parts)
+        log_w, _, _ = fuse(e_g, e_d, state.e_d_prev, config, obs.hand_measured)
+        particles = parts
+    w = jax.nn.softmax(log_w)
+    estimate = _clamp(config, p, jnp.sum(w[:, None] * particles, axis=0))
+    e_g_est, e_d_est = particle_errors(config, dims, rig, p, obs, estimate)
+    e_d_est = jnp.where(obs.hand_measured, e_d_est, state.e_d_prev)
+    shoulder, elbow, hand = arm_points(dims, p, obs, estimate)
+    new_state = ArmState(particles, log_w, estimate, e_d_est, e_g_est)
+    info = ArmInfo(estimate, shoulder, elbow, hand, e_g_est,
+                   jnp.where(obs.hand_measured, kin.safe_sqrt(e_d_est), 0.0),
+                   1.0 / jnp.sum(w * w))  # fmt: skip
+    return new_state, info
+
+
+def init_arm_state(config: TrackerConfig, p: ArmParams, *, key: PRNGKeyArray, dtype=jnp.float32) -> ArmState:
+    """A broad prior around the hanging arm: the first frames' IK sampling finds the arm
+    (automatic initialisation, Section VII)."""
+    n = config.num_particles
+    k1, k2 = jr.split(key)
+    ang = jr.normal(k1, (n, 4), dtype) * jnp.array([0.6, 0.6, 0.6, 0.6], dtype)
+    off = jr.uniform(k2, (n, 3), dtype, p.offset_min, p.offset_max) * 0.5
+    parts = _clamp(config, p, jnp.concatenate([ang, off], -1))
+    return ArmState(
+        particles=parts,
+        log_weights=jnp.zeros((n,), dtype),
+        estimate=jnp.zeros((DOF,), dtype),
+        e_d_prev=jnp.asarray(config.t_d**2, dtype),
+        e_g_prev=jnp.asarray(1.0, dtype),
+    )

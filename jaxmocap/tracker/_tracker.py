@@ -1,0 +1,80 @@
+"""Both arms together: the per-frame step (vmapped over the two arms) and a lax.scan over frames."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import jax.random as jr
+from jaxtyping import Array, Bool, Float, PRNGKeyArray
+
+import kinematics as kin
+
+from ..cameras import StereoRig
+from ._config import TrackerConfig
+from ._filter import ArmInfo, ArmObservation, ArmParams, ArmState, arm_params, arm_step, init_arm_state
+
+
+class FrameObservation(NamedTuple):
+    """Inputs of one frame to the arm tracker (outputs of the image pipeline and blob tracker)."""
+
+    gradients: Float[Array, "2 H W"]
+    """Left and right gradient maps in [0, 1] (figure edges only)."""
+    head: Float[Array, "3"]
+    """Measured head centre in the left camera frame (m)."""
+    hands: Float[Array, "2 3"]
+    """Measured left and right hand (m)."""
+    hands_measured: Bool[Array, "2"]
+    """Whether each hand was measured this frame (the distance cue is off otherwise)."""
+    base_rotation: Float[Array, "3 3"]
+    """Body orientation R_b (identity: frontal view)."""
+
+
+class TrackerState(NamedTuple):
+    arms: ArmState
+    """Both arms' filter states, stacked (left, right)."""
+
+
+def init_tracker(config: TrackerConfig, dims: kin.HumanBodyDimensions, *, key: PRNGKeyArray,
+                 dtype=jnp.float32) -> TrackerState:  # fmt: skip
+    p = arm_params(dims, config)
+    keys = jr.split(key, 2)
+    arms = jax.vmap(lambda pp, k: init_arm_state(config, pp, key=k, dtype=dtype))(p, keys)
+    return TrackerState(arms)
+
+
+def tracker_step(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: StereoRig,
+                 state: TrackerState, obs: FrameObservation, *, key: PRNGKeyArray,
+                 ) -> tuple[TrackerState, ArmInfo]:  # fmt: skip
+    """One frame for both arms; the returned info has a leading arm axis (left, right)."""
+    p = arm_params(dims, config)
+    keys = jr.split(key, 2)
+
+    def one(pp: ArmParams, st: ArmState, hand, measured, k):
+        o = ArmObservation(obs.gradients, obs.head, hand, measured, obs.base_rotation)
+        return arm_step(config, dims, rig, pp, st, o, key=k)
+
+    arms, info = jax.vmap(one)(p, state.arms, obs.hands, obs.hands_measured, keys)
+    return TrackerState(arms), info
+
+
+def track_arms(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: StereoRig,
+               observations: FrameObservation, *, key: PRNGKeyArray,
+               state: TrackerState | None = None) -> tuple[TrackerState, ArmInfo]:  # fmt: skip
+    """Run the arm filters over a sequence (observations with a leading T axis) as one scan.
+
+    Returns the final state (to continue a stream chunk by chunk) and per-frame info with
+    leading axes (T, 2).
+    """
+    k0, k1 = jr.split(key)
+    if state is None:
+        state = init_tracker(config, dims, key=k0, dtype=observations.gradients.dtype)
+    t = observations.head.shape[0]
+    keys = jr.split(k1, t)
+
+    def body(st, xs):
+        obs, k = xs
+        return tracker_step(config, dims, rig, st, obs, key=k)
+
+    return jax.lax.scan(body, state, (observations, keys))
