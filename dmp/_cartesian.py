@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._checks import as_float_array, check_demonstration, check_vector, is_concrete
+from ._checks import as_float_array, check_demonstration, check_vector, float_leaf, is_concrete
 from ._derivatives import local_polynomial_derivatives
 from ._dmp import (
     DEFAULT_ALPHA_X,
@@ -62,11 +62,11 @@ class CartesianDMP(eqx.Module):
 
     position: DMP
     """The 3-D position primitive (it also holds ``tau`` and the static configuration)."""
-    rotation_weights: Float[Array, "N 3"]
+    rotation_weights: Float[Array, "N 3"] = eqx.field(converter=float_leaf)
     """Forcing-term weights of the orientation system (rad)."""
-    start_orientation: Float[Array, " 4"]
+    start_orientation: Float[Array, " 4"] = eqx.field(converter=float_leaf)
     """Demonstrated start orientation (w, x, y, z)."""
-    goal_orientation: Float[Array, " 4"]
+    goal_orientation: Float[Array, " 4"] = eqx.field(converter=float_leaf)
     """Demonstrated goal orientation (w, x, y, z)."""
 
     def __check_init__(self):
@@ -201,8 +201,29 @@ def learn_cartesian_dmp(
     if pos.num_dofs != 3:
         raise ValueError(f"positions must be (T, 3), got {pos.num_dofs} columns")
     dtype = pos.weights.dtype
-    times = times.astype(dtype)
     q = continuous_quaternions(orientations.astype(dtype))
+    w = _learn_rotation_weights_jit(
+        times.astype(dtype), q, jnp.asarray(1.0 if variant == "hoffmann" else 0.0, dtype),
+        num_basis=num_basis, method=method, alpha_z=float(alpha_z), beta_z=float(beta_z),
+        alpha_x=float(alpha_x), overlap=float(overlap), regularization=float(regularization),
+        half_window=half_window, degree=degree,
+    )  # fmt: skip
+    return CartesianDMP(
+        position=pos, rotation_weights=w, start_orientation=q[0], goal_orientation=q[-1]
+    )
+
+
+@jax.jit(
+    static_argnames=(
+        "num_basis", "method", "alpha_z", "beta_z", "alpha_x", "overlap", "regularization",
+        "half_window", "degree",
+    )
+)  # fmt: skip
+def _learn_rotation_weights_jit(
+    times, q, hoffmann, *, num_basis, method, alpha_z, beta_z, alpha_x, overlap,
+    regularization, half_window, degree,
+):  # fmt: skip
+    dtype = q.dtype
     omega, omega_dot = angular_kinematics(times, q, half_window=half_window, degree=degree)
     tau = times[-1] - times[0]
     x = phase(times - times[0], tau, alpha_x)
@@ -210,14 +231,12 @@ def learn_cartesian_dmp(
     err = orientation_error(qg[None, :], q)  # (T, 3)
     k = alpha_z * beta_z
     f = tau**2 * omega_dot - alpha_z * (beta_z * err - tau * omega)
-    if variant == "hoffmann":
-        f = f + k * orientation_error(qg, q0) * x[:, None]
+    f = f + hoffmann * k * orientation_error(qg, q0) * x[:, None]
     c, h = basis_centers_and_widths(num_basis, alpha_x, overlap)
-    w = fit_weights(
+    return fit_weights(
         x, f, centers=jnp.asarray(c, dtype), widths=jnp.asarray(h, dtype), method=method,
         sample_weights=_trapezoid_weights(times), regularization=regularization,
     )  # fmt: skip
-    return CartesianDMP(position=pos, rotation_weights=w, start_orientation=q0, goal_orientation=qg)
 
 
 def _dexp_inv(theta: Float[Array, " 3"], omega: Float[Array, " 3"]) -> Float[Array, " 3"]:
@@ -259,17 +278,22 @@ def rollout_orientation(
     w0 = jnp.zeros(3, dtype) if start_angular_velocity is None else check_vector(
         start_angular_velocity, 3, "start_angular_velocity").astype(dtype)  # fmt: skip
     dt = tau / (num_steps - 1) if dt is None else jnp.asarray(dt, dtype)
-    return _rollout_orientation_jit(cdmp, q0, qg, tau, w0, dt, num_steps, integrator)
+    u_new = orientation_error(qg, q0)
+    scaling = goal_scaling(_orientation_dmp(cdmp), jnp.zeros_like(u_new), u_new)
+    config = (p.alpha_z, p.beta_z, p.alpha_x, p.overlap)
+    return _rollout_orientation_jit(
+        cdmp.rotation_weights, scaling, q0, qg, tau, w0, dt, num_steps, integrator, config
+    )
 
 
 @eqx.filter_jit
-def _rollout_orientation_jit(cdmp, q0, qg, tau, w0, dt, num_steps, integrator):
-    p = cdmp.position
-    odmp = _orientation_dmp(cdmp)
+def _rollout_orientation_jit(weights, scaling, q0, qg, tau, w0, dt, num_steps, integrator, config):
+    alpha_z, beta_z, alpha_x, overlap = config
     u_new = orientation_error(qg, q0)
-    scaling = goal_scaling(odmp, jnp.zeros_like(u_new), u_new)
-    x, f, pr = _half_grid_forcing(odmp, num_steps, dt, tau, scaling)
-    az, k = p.alpha_z, p.alpha_z * p.beta_z
+    x, f, pr = _half_grid_forcing(
+        weights, alpha_x, overlap, num_steps, dt, tau, scaling.direction
+    )
+    az, k = alpha_z, alpha_z * beta_z
     kh = scaling.hoffmann * k * u_new
 
     def drive(xx, ff, pp):

@@ -30,6 +30,13 @@ def as_float_array(x, name: str) -> Array:
     return arr
 
 
+def float_leaf(x) -> Array:
+    """Field converter: a float array without JAX's weak type (so that jit caches are shared)."""
+    arr = jnp.asarray(x)
+    dtype = arr.dtype if jnp.issubdtype(arr.dtype, jnp.floating) else jnp.result_type(float)
+    return jnp.asarray(arr, dtype=dtype)
+
+
 def check_vector(x, dim: int, name: str) -> Array:
     """A length-``dim`` vector, or a ValueError naming ``name`` and both shapes."""
     x = as_float_array(x, name)

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 
+@jax.jit(static_argnames=("half_window", "degree"))
 def local_polynomial_derivatives(
     times: Float[Array, " T"],
     values: Float[Array, "T D"],

@@ -66,7 +66,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from ._checks import as_float_array, check_demonstration, check_vector
+from ._checks import as_float_array, check_demonstration, check_vector, float_leaf
 from ._derivatives import local_polynomial_derivatives
 
 VARIANTS = ("original", "hoffmann", "scaled")
@@ -82,13 +82,13 @@ class DMP(eqx.Module):
     The arrays are the pytree leaves (differentiable, vmappable); everything else is static.
     """
 
-    weights: Float[Array, "N D"]
+    weights: Float[Array, "N D"] = eqx.field(converter=float_leaf)
     """Forcing-term weights ``w_i`` (units of ``y``), one row per basis function."""
-    start: Float[Array, " D"]
+    start: Float[Array, " D"] = eqx.field(converter=float_leaf)
     """Start ``y0`` of the demonstration (reference for goal scaling; default rollout start)."""
-    goal: Float[Array, " D"]
+    goal: Float[Array, " D"] = eqx.field(converter=float_leaf)
     """Goal ``g`` of the demonstration (reference for goal scaling; default rollout goal)."""
-    tau: Float[Array, ""]
+    tau: Float[Array, ""] = eqx.field(converter=float_leaf)
     """Duration of the demonstration (s); the default temporal scaling factor."""
     variant: str = eqx.field(static=True, default="scaled")
     """Goal scaling: ``"original"``, ``"hoffmann"`` or ``"scaled"`` (module docstring)."""
@@ -188,16 +188,16 @@ def normalized_basis(
     return jax.nn.softmax(-jnp.asarray(widths) * (x - jnp.asarray(centers)) ** 2)
 
 
-def _basis_arrays(dmp: DMP, dtype) -> tuple[Array, Array]:
-    c, h = basis_centers_and_widths(dmp.num_basis, dmp.alpha_x, dmp.overlap)
-    return jnp.asarray(c, dtype), jnp.asarray(h, dtype)
-
-
 def forcing_term(dmp: DMP, x: Float[ArrayLike, ""]) -> Float[Array, " D"]:
     """The learned forcing term ``f(x) = x * phi(x)^T W`` in the demonstration frame."""
-    c, h = _basis_arrays(dmp, dmp.weights.dtype)
-    x = jnp.asarray(x, dmp.weights.dtype)
-    return x * (normalized_basis(x, c, h) @ dmp.weights)
+    return _forcing(dmp.weights, x, dmp.alpha_x, dmp.overlap)
+
+
+def _forcing(weights, x, alpha_x, overlap):
+    c, h = basis_centers_and_widths(weights.shape[0], alpha_x, overlap)
+    x = jnp.asarray(x, weights.dtype)
+    return x * (normalized_basis(x, jnp.asarray(c, weights.dtype), jnp.asarray(h, weights.dtype))
+                @ weights)  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -210,7 +210,7 @@ class GoalScaling(NamedTuple):
     diagonal: Float[Array, " D"]
     shift: Float[Array, " D"]
     direction: Float[Array, " D"]
-    hoffmann: float
+    hoffmann: Float[Array, ""]
 
 
 def goal_scaling(
@@ -229,13 +229,14 @@ def goal_scaling(
     u = dmp.goal - dmp.start
     du = (jnp.asarray(goal) - jnp.asarray(start)) - u
     ones, zeros = jnp.ones_like(u), jnp.zeros_like(u)
+    no, yes = jnp.zeros((), u.dtype), jnp.ones((), u.dtype)
     if dmp.variant == "original":
         u_safe = jnp.where(jnp.abs(u) >= dmp.eps, u, jnp.where(u < 0, -dmp.eps, dmp.eps))
-        return GoalScaling(ones + du / u_safe, zeros, zeros, 0.0)
+        return GoalScaling(ones + du / u_safe, zeros, zeros, no)
     if dmp.variant == "hoffmann":
-        return GoalScaling(ones, zeros, zeros, 1.0)
+        return GoalScaling(ones, zeros, zeros, yes)
     direction = u / jnp.maximum(jnp.sum(u * u), dmp.eps**2)
-    return GoalScaling(ones, du, direction, 0.0)
+    return GoalScaling(ones, du, direction, no)
 
 
 def goal_scaling_matrix(
@@ -271,6 +272,7 @@ def forcing_targets(
     """Phase and target forcing term of a demonstration (Ijspeert 2013, eq. 2.9).
 
     ``f_target = tau^2 ydd - alpha_z (beta_z (g - y) - tau yd) [+ K (g - y0) x for hoffmann]``.
+    ``variant`` may also be the Hoffmann coefficient itself (0 or 1, possibly traced).
 
     Returns:
         ``(x, f_target)`` at the sample times.
@@ -280,9 +282,8 @@ def forcing_targets(
     y0, g = positions[0], positions[-1]
     k = alpha_z * beta_z
     f = tau**2 * accelerations - alpha_z * (beta_z * (g - positions) - tau * velocities)
-    if variant == "hoffmann":
-        f = f + k * (g - y0) * x[:, None]
-    return x, f
+    hoffmann = (1.0 if variant == "hoffmann" else 0.0) if isinstance(variant, str) else variant
+    return x, f + hoffmann * k * (g - y0) * x[:, None]
 
 
 def fit_weights(
@@ -384,41 +385,43 @@ def learn_dmp(
         times, positions, min_samples=max(num_basis, 2 * half_window + 1), name="demonstration"
     )
     dtype = jnp.result_type(times, positions)
-    return _learn_dmp_jit(
-        times.astype(dtype), positions.astype(dtype), num_basis=num_basis, method=method,
-        variant=variant, alpha_z=float(alpha_z), beta_z=float(beta_z), alpha_x=float(alpha_x),
-        overlap=float(overlap), eps=float(eps), regularization=float(regularization),
+    times, positions = times.astype(dtype), positions.astype(dtype)
+    weights = _learn_weights_jit(
+        times, positions, jnp.asarray(1.0 if variant == "hoffmann" else 0.0, dtype),
+        num_basis=num_basis, method=method, alpha_z=float(alpha_z), beta_z=float(beta_z),
+        alpha_x=float(alpha_x), overlap=float(overlap), regularization=float(regularization),
         half_window=half_window, degree=degree,
+    )  # fmt: skip
+    return DMP(
+        weights=weights, start=positions[0], goal=positions[-1], tau=times[-1] - times[0],
+        variant=variant, alpha_z=float(alpha_z), beta_z=float(beta_z), alpha_x=float(alpha_x),
+        overlap=float(overlap), eps=float(eps),
     )  # fmt: skip
 
 
 @jax.jit(
     static_argnames=(
-        "num_basis", "method", "variant", "alpha_z", "beta_z", "alpha_x", "overlap", "eps",
-        "regularization", "half_window", "degree",
+        "num_basis", "method", "alpha_z", "beta_z", "alpha_x", "overlap", "regularization",
+        "half_window", "degree",
     )
 )  # fmt: skip
-def _learn_dmp_jit(
-    times, positions, *, num_basis, method, variant, alpha_z, beta_z, alpha_x, overlap, eps,
+def _learn_weights_jit(
+    times, positions, hoffmann, *, num_basis, method, alpha_z, beta_z, alpha_x, overlap,
     regularization, half_window, degree,
-) -> DMP:  # fmt: skip
+):  # fmt: skip
+    # one compiled program for all variants: the Hoffmann term enters as a traced coefficient
     dtype = positions.dtype
     vel, acc = local_polynomial_derivatives(
         times, positions, half_window=half_window, degree=degree
     )
     x, f = forcing_targets(
-        times, positions, vel, acc, variant=variant, alpha_z=alpha_z, beta_z=beta_z,
+        times, positions, vel, acc, variant=hoffmann, alpha_z=alpha_z, beta_z=beta_z,
         alpha_x=alpha_x,
     )  # fmt: skip
     c, h = basis_centers_and_widths(num_basis, alpha_x, overlap)
-    w = fit_weights(
+    return fit_weights(
         x, f, centers=jnp.asarray(c, dtype), widths=jnp.asarray(h, dtype), method=method,
         sample_weights=_trapezoid_weights(times), regularization=regularization,
-    )  # fmt: skip
-    return DMP(
-        weights=w, start=positions[0], goal=positions[-1], tau=times[-1] - times[0],
-        variant=variant, alpha_z=alpha_z, beta_z=beta_z, alpha_x=alpha_x, overlap=overlap,
-        eps=eps,
     )  # fmt: skip
 
 
@@ -451,12 +454,12 @@ def _check_steps(num_steps, integrator):
         raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
 
 
-def _half_grid_forcing(dmp: DMP, num_steps: int, dt, tau, scaling: GoalScaling):
+def _half_grid_forcing(weights, alpha_x, overlap, num_steps: int, dt, tau, direction):
     """Phase, forcing and its projection on the scaling direction at t = j dt / 2, j = 0..2n."""
-    th = jnp.arange(2 * num_steps + 1, dtype=dmp.weights.dtype) * (0.5 * dt)
-    x = phase(th, tau, dmp.alpha_x)
-    f = jax.vmap(lambda xx: forcing_term(dmp, xx))(x)  # (2n+1, D)
-    p = f @ scaling.direction  # (2n+1,)
+    th = jnp.arange(2 * num_steps + 1, dtype=weights.dtype) * (0.5 * dt)
+    x = phase(th, tau, alpha_x)
+    f = jax.vmap(lambda xx: _forcing(weights, xx, alpha_x, overlap))(x)  # (2n+1, D)
+    p = f @ direction  # (2n+1,)
     return x, f, p
 
 
@@ -538,15 +541,23 @@ def rollout(
     start, goal, tau, yd0 = _resolve(dmp, start, goal, tau, start_velocity)
     dtype = dmp.weights.dtype
     dt = tau / (num_steps - 1) if dt is None else jnp.asarray(dt, dtype)
-    return _rollout_jit(dmp, start, goal, tau, yd0, dt, tuple(couplings), num_steps, integrator)
+    scaling = goal_scaling(dmp, start, goal)
+    config = (dmp.alpha_z, dmp.beta_z, dmp.alpha_x, dmp.overlap)
+    return _rollout_jit(
+        dmp.weights, scaling, start, goal, tau, yd0, dt, tuple(couplings), num_steps,
+        integrator, config,
+    )  # fmt: skip
 
 
 @eqx.filter_jit
-def _rollout_jit(dmp, start, goal, tau, yd0, dt, couplings, num_steps, integrator) -> Trajectory:
-    dtype = dmp.weights.dtype
-    scaling = goal_scaling(dmp, start, goal)
-    x, f, p = _half_grid_forcing(dmp, num_steps, dt, tau, scaling)
-    az, k = dmp.alpha_z, dmp.alpha_z * dmp.beta_z
+def _rollout_jit(
+    weights, scaling, start, goal, tau, yd0, dt, couplings, num_steps, integrator, config
+) -> Trajectory:
+    # one compiled program for all goal-scaling variants: they differ only in `scaling`
+    dtype = weights.dtype
+    alpha_z, beta_z, alpha_x, overlap = config
+    x, f, p = _half_grid_forcing(weights, alpha_x, overlap, num_steps, dt, tau, scaling.direction)
+    az, k = alpha_z, alpha_z * beta_z
     kg = k * goal
     kh = scaling.hoffmann * k * (goal - start)
 

@@ -30,7 +30,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, ArrayLike, Float
 
-from ._checks import as_float_array, check_demonstration, check_vector
+from ._checks import as_float_array, check_demonstration, check_vector, float_leaf
 from ._dmp import DEFAULT_ALPHA_X, DMP, learn_dmp
 
 MEANS = ("linear", "constant", "zero")
@@ -39,15 +39,15 @@ MEANS = ("linear", "constant", "zero")
 class MovementLibrary(eqx.Module):
     """Learned DMP parameters of ``E`` examples together with their queries."""
 
-    queries: Float[Array, "E Q"]
+    queries: Float[Array, "E Q"] = eqx.field(converter=float_leaf)
     """Task parameters of the examples."""
-    weights: Float[Array, "E N D"]
+    weights: Float[Array, "E N D"] = eqx.field(converter=float_leaf)
     """Forcing-term weights of each example."""
-    starts: Float[Array, "E D"]
+    starts: Float[Array, "E D"] = eqx.field(converter=float_leaf)
     """Start of each example."""
-    goals: Float[Array, "E D"]
+    goals: Float[Array, "E D"] = eqx.field(converter=float_leaf)
     """Goal of each example."""
-    taus: Float[Array, " E"]
+    taus: Float[Array, " E"] = eqx.field(converter=float_leaf)
     """Duration of each example (s)."""
     variant: str = eqx.field(static=True, default="scaled")
     """Goal scaling variant of the generalised DMPs."""
@@ -212,11 +212,11 @@ def generalize_lwr(
 class GPRHyperparameters(eqx.Module):
     """Squared-exponential kernel ``s^2 exp(-1/2 |(a - b) / l|^2)`` plus noise ``n^2 I``."""
 
-    length_scales: Float[Array, " Q"]
+    length_scales: Float[Array, " Q"] = eqx.field(converter=float_leaf)
     """Length scale ``l`` per query dimension."""
-    signal_std: Float[Array, ""]
+    signal_std: Float[Array, ""] = eqx.field(converter=float_leaf)
     """Signal standard deviation ``s``."""
-    noise_std: Float[Array, ""]
+    noise_std: Float[Array, ""] = eqx.field(converter=float_leaf)
     """Noise standard deviation ``n`` (relative to ``s`` it sets how closely examples are fit)."""
 
 

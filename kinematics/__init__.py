@@ -75,3 +75,20 @@ from ._human_model import (
     truncated_cone_contour as truncated_cone_contour,
     upper_body_points as upper_body_points,
 )
+from ._armar3 import Armar3b as Armar3b, armar3b as armar3b
+from ._mmm_model import (
+    MMM_JOINT_GROUPS as MMM_JOINT_GROUPS,
+    MMM_SEGMENTS as MMM_SEGMENTS,
+    MMMModel as MMMModel,
+    mmm_model as mmm_model,
+)
+from ._simox import find_simox_robot_file as find_simox_robot_file, tree_from_simox as tree_from_simox
+from ._urdf_writer import (
+    add_fixed_frame as add_fixed_frame,
+    fix_joints as fix_joints,
+    matrix_to_rpy as matrix_to_rpy,
+    remove_frames as remove_frames,
+    rename_frames as rename_frames,
+    subtree as subtree,
+    tree_to_urdf as tree_to_urdf,
+)

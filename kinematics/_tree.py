@@ -295,7 +295,7 @@ def _chunked(fn, qf: Array, chunk: int = FK_CHUNK) -> Array:
     return out.reshape((-1,) + out.shape[2:])[:n]
 
 
-def forward_kinematics(tree: KinematicTree, q: Float[ArrayLike, "*batch J"]) -> Float[Array, "*batch L 4 4"]:
+def _forward_kinematics(tree: KinematicTree, q: Float[ArrayLike, "*batch J"]) -> Float[Array, "*batch L 4 4"]:
     """World (root) poses of all frames as 4x4 homogeneous matrices."""
     q = _check_q(tree, q)
     batch = q.shape[:-1]
@@ -312,7 +312,7 @@ def _frame_list(tree: KinematicTree, frames) -> list[int]:
     return [tree.frame_index(f) if isinstance(f, str) else int(f) for f in frames]
 
 
-def frame_poses(
+def _frame_poses(
     tree: KinematicTree, q: Float[ArrayLike, "*batch J"], frames: Sequence[int | str]
 ) -> Float[Array, "*batch K 4 4"]:
     """Poses of selected frames only (computes just their ancestors)."""
@@ -324,7 +324,7 @@ def frame_poses(
     return _to_homogeneous(r[sel], t[sel]).reshape(*batch, len(idx), 4, 4)
 
 
-def frame_positions(
+def _frame_positions(
     tree: KinematicTree, q: Float[ArrayLike, "*batch J"], frames: Sequence[int | str] | None = None
 ) -> Float[Array, "*batch K 3"]:
     """Origins of the selected frames (all frames by default) in the root frame."""
@@ -336,7 +336,7 @@ def frame_positions(
     return jnp.moveaxis(t[sel], -1, 0).reshape(*batch, len(idx), 3)
 
 
-def jacobian(
+def _jacobian(
     tree: KinematicTree,
     q: Float[ArrayLike, "*batch J"],
     frame: int | str,
@@ -374,15 +374,82 @@ def jacobian(
     return jac.reshape(*batch, 6, tree.num_joints)
 
 
-def clamp_to_limits(tree: KinematicTree, q: Float[ArrayLike, "*batch J"]) -> Float[Array, "*batch J"]:
+def _clamp_to_limits(tree: KinematicTree, q: Float[ArrayLike, "*batch J"]) -> Float[Array, "*batch J"]:
     """Clip every joint value into [lower, upper]."""
     q = _check_q(tree, q)
     return jnp.clip(q, tree.lower.astype(q.dtype), tree.upper.astype(q.dtype))
 
 
-def within_limits(
+def _within_limits(
     tree: KinematicTree, q: Float[ArrayLike, "*batch J"], tol: float = 0.0
 ) -> Array:
     """Boolean (*batch, J): whether each joint lies within its limits (+- tol)."""
     q = _check_q(tree, q)
     return (q >= tree.lower - tol) & (q <= tree.upper + tol)
+
+
+# Public entry points are jitted (eager FK of a large tree dispatches hundreds of small ops);
+# frame selections are static and are normalised to hashable tuples here.
+_fk_jit = jax.jit(_forward_kinematics)
+_frame_poses_jit = jax.jit(_frame_poses, static_argnums=2)
+_frame_positions_jit = jax.jit(_frame_positions, static_argnums=2)
+_jacobian_jit = jax.jit(_jacobian, static_argnums=2)
+_clamp_jit = jax.jit(_clamp_to_limits)
+_within_jit = jax.jit(_within_limits, static_argnums=2)
+
+
+def _frames_key(frames):
+    return None if frames is None else tuple(frames)
+
+
+def forward_kinematics(tree: KinematicTree, q: Float[ArrayLike, "*batch J"]) -> Float[Array, "*batch L 4 4"]:
+    """World (root) poses of all frames as 4x4 homogeneous matrices, (*batch, L, 4, 4)."""
+    return _fk_jit(tree, _check_q(tree, q))
+
+
+def frame_poses(
+    tree: KinematicTree, q: Float[ArrayLike, "*batch J"], frames: Sequence[int | str]
+) -> Float[Array, "*batch K 4 4"]:
+    """Poses of the selected frames only (computes just their ancestors), (*batch, K, 4, 4)."""
+    idx = tuple(_frame_list(tree, frames))
+    return _frame_poses_jit(tree, _check_q(tree, q), idx)
+
+
+def frame_positions(
+    tree: KinematicTree, q: Float[ArrayLike, "*batch J"], frames: Sequence[int | str] | None = None
+) -> Float[Array, "*batch K 3"]:
+    """Origins of the selected frames (all frames by default) in the root frame, (*batch, K, 3)."""
+    idx = None if frames is None else tuple(_frame_list(tree, frames))
+    return _frame_positions_jit(tree, _check_q(tree, q), idx)
+
+
+def jacobian(
+    tree: KinematicTree,
+    q: Float[ArrayLike, "*batch J"],
+    frame: int | str,
+    point: Float[ArrayLike, "3"] | None = None,
+) -> Float[Array, "*batch 6 J"]:
+    """Geometric Jacobian of a frame, (*batch, 6, J): rows 0-2 linear velocity of the frame origin
+    (or of ``point``, given in that frame's coordinates), rows 3-5 angular velocity, both in the
+    root frame. Columns of joints that do not move the frame are zero.
+    """
+    f = tree.frame_index(frame) if isinstance(frame, str) else int(frame)
+    if point is not None:
+        point = jnp.asarray(point)
+        if point.shape != (3,):
+            raise ValueError(f"jacobian: point must have shape (3,), got {point.shape}")
+        return _jacobian_point_jit(tree, _check_q(tree, q), f, point)
+    return _jacobian_jit(tree, _check_q(tree, q), f)
+
+
+_jacobian_point_jit = jax.jit(_jacobian, static_argnums=2)
+
+
+def clamp_to_limits(tree: KinematicTree, q: Float[ArrayLike, "*batch J"]) -> Float[Array, "*batch J"]:
+    """Clip every joint value into [lower, upper]."""
+    return _clamp_jit(tree, _check_q(tree, q))
+
+
+def within_limits(tree: KinematicTree, q: Float[ArrayLike, "*batch J"], tol: float = 0.0) -> Array:
+    """Boolean (*batch, J): whether each joint lies within its limits (+- tol)."""
+    return _within_jit(tree, _check_q(tree, q), float(tol))

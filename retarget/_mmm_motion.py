@@ -662,6 +662,10 @@ def read_mmm(path: str | os.PathLike, *, motion: int | str = 0) -> MMMMotion:
     where = f"{source}: motion {names[index]!r}" if names[index] else f"{source}: motion {index}"
     fmt = _motion_format(el, root, where)
     data = _read_v2(el, where) if fmt == "2.0" else _read_legacy(el, where)
+    joints = data["joint_names"]
+    repeated = sorted({j for j in joints if joints.count(j) > 1})
+    if repeated:
+        raise ValueError(f"{where}: joint names must be unique, repeated: {', '.join(repeated)}")
     extra = data.pop("extra")
     root_attrib = {k: v for k, v in root.attrib.items() if k != "version"}
     motion_attrib = {k: v for k, v in el.attrib.items() if k != "name"}

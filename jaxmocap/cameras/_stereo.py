@@ -356,7 +356,17 @@ def _gradient_one(p: Array, rig: StereoRig, a: Array, b: Array) -> Array:
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
 def _refine_one(rig: StereoRig, X0: Array, a: Array, b: Array, steps: int) -> Array:
-    return jax.lax.fori_loop(0, steps, _gauss_newton_step, (rig, a, b, X0))[3]
+    X = jax.lax.fori_loop(0, steps, _gauss_newton_step, (rig, a, b, X0))[3]
+    # Polish with one exact-Hessian Newton step on grad C = 0: near the optimum the cost is too
+    # flat along the depth direction for the cost test above to tell steps of ~1e-10 m apart,
+    # the gradient still is. Kept only if it does not increase |grad C|.
+    g = _gradient_one(X, rig, a, b)
+    H = jax.jacfwd(_gradient_one)(X, rig, a, b)
+    H = H + 1e-15 * jnp.abs(jnp.trace(H)) * jnp.eye(3, dtype=H.dtype)
+    cand = X - jnp.linalg.solve(H, g)
+    g_new = _gradient_one(cand, rig, a, b)
+    ok = jnp.all(jnp.isfinite(cand)) & (jnp.sum(g_new * g_new) <= jnp.sum(g * g))
+    return jnp.where(ok, cand, X)
 
 
 @_refine_one.defjvp
@@ -368,7 +378,7 @@ def _refine_one_jvp(steps, primals, tangents):
     d_rig, _, d_a, d_b = tangents
     X = _refine_one(rig, X0, a, b, steps)
     H = jax.jacfwd(_gradient_one)(X, rig, a, b)
-    H = H + 1e-12 * jnp.abs(jnp.trace(H)) * jnp.eye(3, dtype=H.dtype)
+    H = H + 1e-15 * jnp.abs(jnp.trace(H)) * jnp.eye(3, dtype=H.dtype)
     _, dg = jax.jvp(lambda r_, a_, b_: _gradient_one(X, r_, a_, b_), (rig, a, b), (d_rig, d_a, d_b))
     return X, -jnp.linalg.solve(H, dg)
 

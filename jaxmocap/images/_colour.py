@@ -14,14 +14,11 @@ V in [0, 255]): with ``v = max(r, g, b)``, ``d = v - min(r, g, b)`` and 12-bit f
 Both are checked against OpenCV on all 2^24 colours in the tests.
 """
 
-from __future__ import annotations
-
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Int, UInt8
-
 
 _HSV_SHIFT = 12
 _V = np.arange(256, dtype=np.float64)
@@ -58,6 +55,31 @@ def _channels(image: UInt8[Array, "H W 3"]):
     return x[..., 0], x[..., 1], x[..., 2]
 
 
+def hsv_planes(
+    image: UInt8[Array, "H W 3"],
+) -> tuple[Int[Array, "H W"], Int[Array, "H W"], Int[Array, "H W"]]:
+    """``(h, s, v)`` planes (int32) of :func:`rgb_to_hsv`, without the final stacking.
+
+    The division tables are evaluated in float32 rather than gathered (a gather per pixel is
+    several times slower on CPU): ``round(1044480 / v)`` and ``round(122880 / d)`` come out exactly
+    as OpenCV's tables, because a float32 quotient's rounding error (at most ``0.0625 / v``,
+    resp. ``0.0073 / d``) is smaller than the distance ``>= 1 / (2 v)`` of a non-half quotient
+    from a rounding tie, and exact ties are representable.
+    """
+    r, g, b = _channels(image)
+    v = jnp.maximum(jnp.maximum(r, g), b)
+    d = v - jnp.minimum(jnp.minimum(r, g), b)
+    half = 1 << (_HSV_SHIFT - 1)
+    f32 = jnp.float32
+    sdiv = jnp.rint(f32(255 << _HSV_SHIFT) / jnp.maximum(v, 1).astype(f32)).astype(jnp.int32)
+    hdiv = jnp.rint(f32(30 << _HSV_SHIFT) / jnp.maximum(d, 1).astype(f32)).astype(jnp.int32)
+    s = (d * jnp.where(v > 0, sdiv, 0) + half) >> _HSV_SHIFT
+    h = jnp.where(v == r, g - b, jnp.where(v == g, b - r + 2 * d, r - g + 4 * d))
+    h = (h * jnp.where(d > 0, hdiv, 0) + half) >> _HSV_SHIFT
+    h = jnp.where(h < 0, h + HUE_RANGE, h)
+    return h, s, v
+
+
 def rgb_to_hsv(image: UInt8[ArrayLike, "H W 3"]) -> UInt8[Array, "H W 3"]:
     """8-bit HSV exactly as ``cv2.cvtColor(image, cv2.COLOR_RGB2HSV)`` (module docstring).
 
@@ -68,15 +90,7 @@ def rgb_to_hsv(image: UInt8[ArrayLike, "H W 3"]) -> UInt8[Array, "H W 3"]:
         ``(H, S, V)`` per pixel, ``uint8``, H in [0, 180).
     """
     check_rgb_image(image)
-    r, g, b = _channels(jnp.asarray(image))
-    v = jnp.maximum(jnp.maximum(r, g), b)
-    d = v - jnp.minimum(jnp.minimum(r, g), b)
-    half = 1 << (_HSV_SHIFT - 1)
-    s = (d * jnp.asarray(_SDIV)[v] + half) >> _HSV_SHIFT
-    h = jnp.where(v == r, g - b, jnp.where(v == g, b - r + 2 * d, r - g + 4 * d))
-    h = (h * jnp.asarray(_HDIV)[d] + half) >> _HSV_SHIFT
-    h = jnp.where(h < 0, h + HUE_RANGE, h)
-    return jnp.stack([h, s, v], axis=-1).astype(jnp.uint8)
+    return jnp.stack(hsv_planes(jnp.asarray(image)), axis=-1).astype(jnp.uint8)
 
 
 def rgb_to_gray(image: UInt8[ArrayLike, "H W 3"]) -> UInt8[Array, "H W"]:
@@ -157,6 +171,17 @@ class ColourModel(eqx.Module):
         self.upper = hi
 
 
+def mask_from_planes(
+    h: Int[Array, "H W"], s: Int[Array, "H W"], v: Int[Array, "H W"], model: ColourModel
+) -> Bool[Array, "H W"]:
+    """:func:`colour_mask` on separate (integer) ``h, s, v`` planes (:func:`hsv_planes`)."""
+    lo, hi = model.lower, model.upper
+    in_plain = (h >= lo[0]) & (h <= hi[0])
+    in_wrap = (h >= lo[0]) | (h <= hi[0])
+    in_h = jnp.where(lo[0] <= hi[0], in_plain, in_wrap)
+    return in_h & (s >= lo[1]) & (s <= hi[1]) & (v >= lo[2]) & (v <= hi[2])
+
+
 def colour_mask(hsv: UInt8[ArrayLike, "H W 3"], model: ColourModel) -> Bool[Array, "H W"]:
     """Pixels of ``hsv`` inside the colour model's box (``cv2.inRange`` with hue wrap).
 
@@ -171,12 +196,7 @@ def colour_mask(hsv: UInt8[ArrayLike, "H W 3"], model: ColourModel) -> Bool[Arra
     if hsv.ndim != 3 or hsv.shape[-1] != 3:
         raise ValueError(f"hsv must have shape (H, W, 3); got {hsv.shape}")
     x = hsv.astype(jnp.int32)
-    lo, hi = model.lower, model.upper
-    h, s, v = x[..., 0], x[..., 1], x[..., 2]
-    in_plain = (h >= lo[0]) & (h <= hi[0])
-    in_wrap = (h >= lo[0]) | (h <= hi[0])
-    in_h = jnp.where(lo[0] <= hi[0], in_plain, in_wrap)
-    return in_h & (s >= lo[1]) & (s <= hi[1]) & (v >= lo[2]) & (v <= hi[2])
+    return mask_from_planes(x[..., 0], x[..., 1], x[..., 2], model)
 
 
 def default_skin_model() -> ColourModel:

@@ -7,8 +7,6 @@ ignores pixels outside the image (its default border value is the minimum), ``cv
 without repeating the edge pixel (``BORDER_REFLECT_101``, NumPy's ``"reflect"``).
 """
 
-from __future__ import annotations
-
 import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Num, UInt8
@@ -65,26 +63,42 @@ def dilate(image: Num[ArrayLike, "H W"], size: int = 9) -> Num[Array, "H W"]:
     return _max_along(_max_along(x, 0, size, fill), 1, size, fill)
 
 
+def _reflect101_pad(x: Array, axis: int) -> Array:
+    """Pad one pixel on both sides of ``axis`` with ``BORDER_REFLECT_101`` (``b|abc..yz|y``)."""
+    n = x.shape[axis]
+    first = lax.slice_in_dim(x, 1, 2, axis=axis)
+    last = lax.slice_in_dim(x, n - 2, n - 1, axis=axis)
+    return jnp.concatenate([first, x, last], axis=axis)
+
+
 def sobel(gray: UInt8[ArrayLike, "H W"]) -> tuple[Float[Array, "H W"], Float[Array, "H W"]]:
     """3x3 Sobel derivatives ``(d/dx, d/dy)`` as ``cv2.Sobel(gray, cv2.CV_32F, 1, 0)`` and
     ``(..., 0, 1)``: kernels ``[1, 2, 1]^T [-1, 0, 1]`` and its transpose, ``BORDER_REFLECT_101``.
 
+    Computed separably in int16 (exact for 8-bit input: ``|g| <= 1020``), which is 2-3x faster
+    than float32 here, then converted.
+
     Args:
-        gray: single-channel image (any real dtype; computed in float32).
+        gray: ``uint8`` single-channel image.
 
     Returns:
         ``(gx, gy)`` in float32 (x to the right, y down).
     """
     x = jnp.asarray(gray)
     _check_2d(x, "gray")
+    if x.dtype != jnp.uint8:
+        raise ValueError(f"gray must be a uint8 image; got {x.dtype}")
     H, W = x.shape
-    p = jnp.pad(x.astype(jnp.float32), 1, mode="reflect")
-    # smoothing [1, 2, 1] along one axis, central difference along the other
-    sy = p[0:H] + 2.0 * p[1 : H + 1] + p[2 : H + 2]  # (H, W + 2)
-    sx = p[:, 0:W] + 2.0 * p[:, 1 : W + 1] + p[:, 2 : W + 2]  # (H + 2, W)
-    gx = sy[:, 2 : W + 2] - sy[:, 0:W]
-    gy = sx[2 : H + 2] - sx[0:H]
-    return gx, gy
+    if H < 2 or W < 2:
+        raise ValueError(f"gray must be at least 2x2 pixels; got {x.shape}")
+    p = _reflect101_pad(x.astype(jnp.int16), 0)  # (H + 2, W)
+    smooth_y = p[0:H] + 2 * p[1 : H + 1] + p[2 : H + 2]
+    diff_y = p[2 : H + 2] - p[0:H]
+    q = _reflect101_pad(smooth_y, 1)
+    gx = q[:, 2 : W + 2] - q[:, 0:W]
+    q = _reflect101_pad(diff_y, 1)
+    gy = q[:, 0:W] + 2 * q[:, 1 : W + 1] + q[:, 2 : W + 2]
+    return gx.astype(jnp.float32), gy.astype(jnp.float32)
 
 
 def gradient_magnitude(gray: UInt8[ArrayLike, "H W"]) -> Float[Array, "H W"]:
@@ -93,7 +107,9 @@ def gradient_magnitude(gray: UInt8[ArrayLike, "H W"]) -> Float[Array, "H W"]:
     return jnp.sqrt(gx * gx + gy * gy)
 
 
-def integral_image(mask: Bool[ArrayLike, "H W"] | Num[ArrayLike, "H W"], dtype=jnp.float32):
+def integral_image(
+    mask: Bool[ArrayLike, "H W"] | Num[ArrayLike, "H W"], dtype=jnp.int32
+) -> Num[Array, "H+1 W+1"]:
     """Summed-area table with a zero first row and column, as ``cv2.integral``.
 
     ``S[y, x] = sum(mask[:y, :x])``, shape ``(H + 1, W + 1)``; the sum over the box of rows
@@ -101,7 +117,8 @@ def integral_image(mask: Bool[ArrayLike, "H W"] | Num[ArrayLike, "H W"], dtype=j
 
     Args:
         mask: single-channel image.
-        dtype: accumulation dtype (float32 is exact for 0/1 masks up to 2^24 pixels).
+        dtype: accumulation dtype; the default int32 is exact for sums below 2^31 (a 0/1 mask, or
+            a mask times pixel coordinates, of any camera image).
 
     Returns:
         The table.

@@ -123,6 +123,8 @@ def particle_errors(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, o
 
 
 def _noise_scale(config: TrackerConfig, e_g_prev: Array, run: int) -> Array:
+    """Noise multiplier of annealing run ``run``: anneal[run] times the arm's edge error
+    (adaptive, Section V; floored) or a constant."""
     if config.noise == "adaptive":
         level = jnp.clip(e_g_prev, config.noise_floor, 1.0)
     else:
@@ -166,23 +168,33 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     dtype = state.particles.dtype
     sigma = _sigma(config, dtype)
     evaluate = jax.vmap(lambda s: particle_errors(config, dims, rig, p, obs, s))
-    particles, log_w = state.particles, state.log_weights
     keys = jr.split(key, config.num_runs)
-    for run in range(config.num_runs):
-        k_res, k_noise, k_ik = jr.split(keys[run], 3)
+
+    def run(particles, log_w, k, scale, with_ik: bool):
+        k_res, k_noise, k_ik = jr.split(k, 3)
         idx = systematic_resample(k_res, log_w, n)
         parts = particles[idx]
-        scale = _noise_scale(config, state.e_g_prev, run)
         parts = parts + scale * sigma * jr.normal(k_noise, parts.shape, dtype)
         n_ik = config.num_ik_particles
-        if run == 0 and n_ik > 0:
+        if with_ik and n_ik > 0:
             ik = _ik_particles(config, dims, p, obs, state.estimate[4:], k_ik, n_ik)
-            mixed = parts.at[:n_ik].set(ik)
-            parts = jnp.where(obs.hand_measured, mixed, parts)
+            parts = jnp.where(obs.hand_measured, parts.at[:n_ik].set(ik), parts)
         parts = _clamp(config, p, parts)
         e_g, e_d = evaluate(parts)
         log_w, _, _ = fuse(e_g, e_d, state.e_d_prev, config, obs.hand_measured)
-        particles = parts
+        return parts, log_w
+
+    level = _noise_scale(config, state.e_g_prev, 0) / config.anneal[0]
+    anneal = jnp.asarray(config.anneal[: config.num_runs], dtype)
+    # run 1 mixes in the IK samples; runs 2.. are identical in structure, so they go through a
+    # scan (one copy of the likelihood in the compiled program instead of num_runs)
+    particles, log_w = run(state.particles, state.log_weights, keys[0], anneal[0] * level, True)
+    if config.num_runs > 1:
+        def body(carry, xs):
+            k, a = xs
+            return run(*carry, k, a * level, False), None
+
+        (particles, log_w), _ = jax.lax.scan(body, (particles, log_w), (keys[1:], anneal[1:]))
     w = jax.nn.softmax(log_w)
     estimate = _clamp(config, p, jnp.sum(w[:, None] * particles, axis=0))
     e_g_est, e_d_est = particle_errors(config, dims, rig, p, obs, estimate)

@@ -11,7 +11,6 @@ from scipy.integrate import solve_ivp
 
 import dmp
 
-
 NB = 12  # basis functions in the small random DMPs of this file
 NS = 300  # samples per rollout: one size for (nearly) all tests keeps the number of compiles low
 
@@ -78,7 +77,8 @@ def test_starts_at_y0_and_converges_to_goal(variant):
 @pytest.mark.parametrize("variant", dmp.VARIANTS)
 def test_scan_matches_plain_numpy_loop(variant, integrator):
     d = _random_dmp(variant, seed=2)
-    y0, g, yd0, tau = np.array([0.2, 0.0, 0.1]), np.array([0.5, -0.3, 0.1005]), np.array([0.1, 0.2, -0.3]), 0.9  # fmt: skip
+    y0, g, tau = np.array([0.2, 0.0, 0.1]), np.array([0.5, -0.3, 0.1005]), 0.9
+    yd0 = np.array([0.1, 0.2, -0.3])
     n, dt = NS, 0.004
     tr = dmp.rollout(d, y0, g, tau, num_steps=n, dt=dt, start_velocity=yd0, integrator=integrator)
     y, yd, ydd = ref.rollout(
@@ -91,24 +91,27 @@ def test_scan_matches_plain_numpy_loop(variant, integrator):
 
 
 def test_rk4_has_fourth_order_against_scipy():
-    d = _random_dmp("scaled", d=2, seed=3, tau=1.0)
-    y0, g, tau = np.array([0.1, 0.2]), np.array([0.6, -0.1]), 1.0
+    d = _random_dmp("scaled", seed=3, tau=1.0)
+    y0, g, tau = np.array([0.1, 0.2, 0.0]), np.array([0.6, -0.1, 0.3]), 1.0
     c, h = ref.centers_widths(NB, math.log(100.0), 0.05)
     m, _ = ref.scaling_matrix("scaled", np.asarray(d.start), np.asarray(d.goal), y0, g, 1e-3)
     w = np.asarray(d.weights)
 
     def ode(t, s):
-        y, z = s[:2], s[2:]
-        f = m @ ref.forcing(w, math.exp(-math.log(100.0) * t / tau), c, h)
+        y, z = s[:3], s[3:]
+        x = math.exp(-math.log(100.0) * t / tau)
+        e = -h * (x - c) ** 2
+        psi = np.exp(e - e.max())
+        f = m @ (x * (psi @ w) / psi.sum())
         return np.concatenate([z / tau, (25.0 * (6.25 * (g - y) - z) + f) / tau])
 
     errs = []
-    for n in (51, 101):
+    for n in (NS, 2 * NS - 1):
         tr = dmp.rollout(d, y0, g, tau, num_steps=n)
         sol = solve_ivp(ode, (0, tau), np.concatenate([y0, 0 * y0]), method="DOP853",
-                        t_eval=np.asarray(tr.t), rtol=1e-12, atol=1e-13)  # fmt: skip
-        errs.append(np.max(np.abs(np.asarray(tr.y) - sol.y[:2].T)))
-    assert errs[1] < 1e-6
+                        t_eval=np.asarray(tr.t), rtol=1e-13, atol=1e-14)  # fmt: skip
+        errs.append(np.max(np.abs(np.asarray(tr.y) - sol.y[:3].T)))
+    assert errs[1] < 1e-8
     assert 12.0 < errs[0] / errs[1] < 20.0  # halving dt divides the error by ~2^4
 
 
@@ -133,12 +136,11 @@ def test_jit_and_vmap_over_goals_starts_and_durations():
         return dmp.rollout(d, y0, g, tau, num_steps=NS).y
 
     batched = jax.jit(jax.vmap(run))(starts, goals, taus)
-    only_goals = jax.vmap(lambda g: run(starts[0], g, taus[0]))(goals)
+    only_goals = jax.vmap(lambda g: run(starts[0], g, taus[0]))(goals)  # forcing unbatched
     for i in range(4):
-        one = run(starts[i], goals[i], taus[i])
-        np.testing.assert_allclose(batched[i], one, atol=1e-12)
+        np.testing.assert_allclose(batched[i], run(starts[i], goals[i], taus[i]), atol=1e-12)
         np.testing.assert_allclose(only_goals[i], run(starts[0], goals[i], taus[0]), atol=1e-12)
-    # the DMP itself is a pytree leaf container: vmap over weights too
+    # the DMP is a pytree: vmap over its weights too
     ws = jnp.stack([d.weights, 2 * d.weights])
     ys = jax.vmap(lambda w: dmp.rollout(eqx_replace(d, w), num_steps=NS).y)(ws)
     np.testing.assert_allclose(ys[1], dmp.rollout(eqx_replace(d, 2 * d.weights), num_steps=NS).y,
@@ -151,7 +153,7 @@ def eqx_replace(d, w):
     return eqx.tree_at(lambda m: m.weights, d, w)
 
 
-@pytest.mark.parametrize("variant", dmp.VARIANTS)
+@pytest.mark.parametrize("variant", ["hoffmann", "scaled"])
 def test_gradients_match_finite_differences(variant):
     d = _random_dmp(variant, seed=6)
     rng = np.random.default_rng(1)

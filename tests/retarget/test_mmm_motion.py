@@ -29,7 +29,6 @@ from retarget import (
     write_mmm,
 )
 
-
 WAVE = "wave_left01.xml"
 WALK = "walking_medium01_motion395.xml"
 
@@ -264,7 +263,7 @@ def test_tcp_targets_round_trip_and_stay_out_of_the_standard_data(tmp_path, fmt)
 
 @pytest.mark.parametrize("fmt", ["2.0", "legacy"])
 def test_values_computed_in_metres_round_trip(tmp_path, fmt):
-    # arbitrary float64 metres (not read from mm text), tiny, huge and signed zero, come back exactly
+    # arbitrary float64 metres (not read from mm text), tiny, huge, signed zero: back exactly
     m = _small_motion(n=200)._replace(format=fmt)
     pos = m.root_position.copy()
     pos[:4, 0] = [1e-300, -3.5e-9, 1.2345678901234567e15, -0.0]
@@ -318,9 +317,56 @@ def test_legacy_extras_and_unsorted_frames(tmp_path):
     np.testing.assert_array_equal(m.root_position, [[0.004, 0.005, 0.006], [0.001, 0.002, 0.003]])
     assert m.model == MMMModel()
     assert m.extra["elements"] == ("<Comments><text>first line</text></Comments>",)
-    assert m.extra["frame_elements"] == (('<Custom a="2">y</Custom>',), ('<Custom a="1">x</Custom>',))
+    assert m.extra["frame_elements"] == (
+        ('<Custom a="2">y</Custom>',),
+        ('<Custom a="1">x</Custom>',),
+    )
     back = read_mmm(write_mmm(m, tmp_path / "out.xml"))
     _assert_same(m, back)
+
+
+def test_v2_several_kinematic_sensors_and_other_sensors_kept(tmp_path):
+    text = """<MMM version="2.0">
+  <Motion name="obj">
+    <Sensors>
+      <Sensor type="Kinematic" version="1.0" name="arm">
+        <Configuration><Joint name="A_joint"/><Joint name="B_joint"/></Configuration>
+        <Data>
+          <Measurement timestep="0.1"><JointPosition>0.3 0.4</JointPosition></Measurement>
+          <Measurement timestep="0"><JointPosition>0.1 0.2</JointPosition></Measurement>
+        </Data>
+      </Sensor>
+      <Sensor type="MoCapMarker" version="1.0">
+        <Data><Measurement timestep="0"><MarkerPosition name="M1">1 2 3</MarkerPosition>
+        </Measurement></Data>
+      </Sensor>
+      <Sensor type="Kinematic" version="1.0" name="leg">
+        <Configuration><Joint name="C_joint"/></Configuration>
+        <Data>
+          <Measurement timestep="0"><JointPosition>-1</JointPosition></Measurement>
+          <Measurement timestep="0.1"><JointPosition>-2</JointPosition></Measurement>
+        </Data>
+      </Sensor>
+    </Sensors>
+  </Motion>
+</MMM>
+"""
+    src = tmp_path / "src.xml"
+    src.write_text(text)
+    m = read_mmm(src)
+    assert m.joint_names == ("A_joint", "B_joint", "C_joint")
+    np.testing.assert_array_equal(m.timestamps, [0.0, 0.1])
+    np.testing.assert_array_equal(m.joint_angles, [[0.1, 0.2, -1], [0.3, 0.4, -2]])
+    np.testing.assert_array_equal(m.root_position, np.zeros((2, 3)))
+    assert m.extra["has_root_pose"] is False
+    (raw,) = m.extra["sensors"]
+    assert ET.fromstring(raw).find("Data/Measurement/MarkerPosition").text == "1 2 3"
+    out = write_mmm(m, tmp_path / "out.xml")
+    sensors = ET.parse(out).getroot().findall("Motion/Sensors/Sensor")
+    assert [(e.get("type"), e.get("name")) for e in sensors] == [
+        ("Kinematic", "arm"), ("Kinematic", "leg"), ("MoCapMarker", None)
+    ]
+    _assert_same(m, read_mmm(out))
 
 
 # ----------------------------------------------------------------------------- root rotation
@@ -328,7 +374,8 @@ def test_legacy_extras_and_unsorted_frames(tmp_path):
 
 def _simox_rpy2eigen(r, p, y):
     """Simox MathTools::rpy2eigen4f(r, p, y), element by element."""
-    sg, cg, sb, cb, sa, ca = math.sin(r), math.cos(r), math.sin(p), math.cos(p), math.sin(y), math.cos(y)
+    sg, cg, sb, cb = math.sin(r), math.cos(r), math.sin(p), math.cos(p)
+    sa, ca = math.sin(y), math.cos(y)
     return np.array([
         [ca * cb, ca * sb * sg - sa * cg, ca * sb * cg + sa * sg],
         [sa * cb, sa * sb * sg + ca * cg, sa * sb * cg - ca * sg],
@@ -336,21 +383,23 @@ def _simox_rpy2eigen(r, p, y):
     ])  # fmt: skip
 
 
-def test_root_rotation_matches_simox_rpy(getkey):
-    rpy = jax.random.uniform(getkey(), (64, 3), minval=-3.0, maxval=3.0)
-    rpy = rpy.at[:, 1].multiply(0.5)  # pitch within (-pi/2, pi/2)
-    ref = np.stack([_simox_rpy2eigen(*map(float, a)) for a in rpy])
-    np.testing.assert_allclose(root_rotation_matrix(rpy), ref, atol=1e-14)
+def test_root_rotation_matches_simox_rpy():
+    rng = np.random.default_rng(0)
+    rpy = rng.uniform(-3.0, 3.0, size=(64, 3)) * [1.0, 0.5, 1.0]  # pitch within (-pi/2, pi/2)
+    ref = np.stack([_simox_rpy2eigen(*a) for a in rpy])
     np.testing.assert_allclose(jax.jit(root_rotation_matrix)(rpy), ref, atol=1e-14)
-    np.testing.assert_allclose(jax.vmap(root_rotation_matrix)(rpy), ref, atol=1e-14)
-    np.testing.assert_allclose(jax.jit(jax.vmap(root_rotation_rpy))(jnp.asarray(ref)), rpy, atol=1e-12)
+    np.testing.assert_allclose(jax.jit(jax.vmap(root_rotation_matrix))(rpy), ref, atol=1e-14)
+    back = jax.jit(jax.vmap(root_rotation_rpy))(jnp.asarray(ref))
+    np.testing.assert_allclose(back, rpy, atol=1e-12)
     # gradient of a rotated vector, against central differences
     v = jnp.array([0.3, -0.2, 0.9])
-    f = lambda a: jnp.sum(root_rotation_matrix(a) @ v)  # noqa: E731
-    a0 = rpy[0]
-    g = jax.grad(f)(a0)
+    f = jax.jit(jax.vmap(lambda a: jnp.sum(root_rotation_matrix(a) @ v)))
+    a0 = np.asarray(rpy[:8])
+    g = jax.jit(jax.vmap(jax.grad(lambda a: jnp.sum(root_rotation_matrix(a) @ v))))(a0)
     eps = 1e-6
-    fd = [(f(a0.at[k].add(eps)) - f(a0.at[k].add(-eps))) / (2 * eps) for k in range(3)]
+    fd = np.stack(
+        [(f(a0 + eps * e) - f(a0 - eps * e)) / (2 * eps) for e in np.eye(3)], axis=1
+    )
     np.testing.assert_allclose(g, fd, atol=1e-8)
 
 
@@ -436,10 +485,12 @@ def test_select_joints(mmm_dir, cache):
     assert s.joint_names == want
     cols = [joints.index(n) for n in want]
     for i in (0, 150):
-        np.testing.assert_array_equal(s.joint_angles[i], _nums(field(frames[i], "JointPosition"))[cols])
+        row = _nums(field(frames[i], "JointPosition"))
+        np.testing.assert_array_equal(s.joint_angles[i], row[cols])
     assert s.extra["joint_velocities"].shape == (318, 3)
     np.testing.assert_array_equal(s.root_position, m.root_position)
-    with pytest.raises(ValueError, match=r"unknown joint\(s\) for motion 'subject_id_3': 'LSq_joint' \(did you mean 'LSz_joint'"):
+    msg = r"unknown joint\(s\) for motion 'subject_id_3': 'LSq_joint' \(did you mean 'LSz_joint'"
+    with pytest.raises(ValueError, match=msg):
         select_joints(m, ["LSx_joint", "LSq_joint"])
     with pytest.raises(ValueError, match="repeated joint.*LSx_joint"):
         select_joints(m, ["LSx_joint", "LSx_joint"])
@@ -467,7 +518,8 @@ def test_bad_files(tmp_path):
         read_mmm(junk)
     other = tmp_path / "robot.xml"
     other.write_text("<robot name='r'><link name='a'/></robot>")
-    with pytest.raises(ValueError, match=r"robot.xml: not an MMM motion file: the root element is <robot>"):
+    msg = r"robot.xml: not an MMM motion file: the root element is <robot>, expected <MMM>"
+    with pytest.raises(ValueError, match=msg):
         read_mmm(other)
     nomotion = tmp_path / "nomotion.xml"
     nomotion.write_text("<MMM version='2.0'/>")
@@ -475,24 +527,39 @@ def test_bad_files(tmp_path):
         list_mmm_motions(nomotion)
     nodata = tmp_path / "nodata.xml"
     nodata.write_text("<MMM><Motion name='x'><Model/></Motion></MMM>")
-    with pytest.raises(ValueError, match=r"nodata.xml: motion 'x': not an MMM motion: no <Sensors>"):
+    msg = r"nodata.xml: motion 'x': not an MMM motion: no <Sensors>"
+    with pytest.raises(ValueError, match=msg):
         read_mmm(nodata)
+    dup = tmp_path / "dup.xml"
+    dup.write_text(
+        "<MMM><Motion><JointOrder><Joint name='A'/><Joint name='A'/></JointOrder><MotionFrames>"
+        "<MotionFrame><Timestep>0</Timestep><JointPosition>1 2</JointPosition></MotionFrame>"
+        "</MotionFrames></Motion></MMM>"
+    )
+    msg = r"dup.xml: motion 0: joint names must be unique, repeated: A"
+    with pytest.raises(ValueError, match=msg):
+        read_mmm(dup)
 
 
 def test_wrong_joint_count_names_file_frame_and_counts(mmm_dir, tmp_path):
     text = (mmm_dir / WALK).read_text()
-    bad = _nth_sub(text, r"<JointPosition>([^<]*)</JointPosition>", 5,
-                   lambda s: "<JointPosition>" + " ".join(s.group(1).split()[:-1]) + "</JointPosition>")  # fmt: skip
+    drop_last = lambda s: "<JointPosition>" + " ".join(s.group(1).split()[:-1])  # noqa: E731
+    bad = _nth_sub(text, r"<JointPosition>([^<]*)", 5, drop_last)
     path = tmp_path / "legacy_bad.xml"
     path.write_text(bad)
-    with pytest.raises(ValueError, match=r"legacy_bad.xml: motion 'subject_id_3': frame 5: JointPosition has 43 values, expected 44"):
+    msg = (
+        r"legacy_bad.xml: motion 'subject_id_3': frame 5: "
+        r"JointPosition has 43 values, expected 44"
+    )
+    with pytest.raises(ValueError, match=msg):
         read_mmm(path)
     text = (mmm_dir / WAVE).read_text()
-    bad = _nth_sub(text, r"<JointPosition>([^<]*)</JointPosition>", 9,
-                   lambda s: "<JointPosition>" + s.group(1) + " 0.5</JointPosition>")  # fmt: skip
+    add_one = lambda s: "<JointPosition>" + s.group(1) + " 0.5"  # noqa: E731
+    bad = _nth_sub(text, r"<JointPosition>([^<]*)", 9, add_one)
     path = tmp_path / "v2_bad.xml"
     path.write_text(bad)
-    with pytest.raises(ValueError, match=r"v2_bad.xml: .*Kinematic measurement 9: JointPosition has 45 values, expected 44"):
+    msg = r"v2_bad.xml: .*Kinematic measurement 9: JointPosition has 45 values, expected 44"
+    with pytest.raises(ValueError, match=msg):
         read_mmm(path)
 
 
@@ -500,12 +567,14 @@ def test_non_finite_and_non_numeric_values(mmm_dir, tmp_path):
     text = (mmm_dir / WAVE).read_text()
     bad = _nth_sub(text, r"<JointPosition>-?[\d.e-]+", 3, lambda s: "<JointPosition>nan")
     (tmp_path / "nan.xml").write_text(bad)
-    with pytest.raises(ValueError, match=r"nan.xml: .*measurement 3: JointPosition value 0 is 'nan', not finite"):
+    msg = r"nan.xml: .*measurement 3: JointPosition value 0 is 'nan', not finite"
+    with pytest.raises(ValueError, match=msg):
         read_mmm(tmp_path / "nan.xml")
     text = (mmm_dir / WALK).read_text()
     bad = _nth_sub(text, r"<RootPosition>[^ ]+ ", 2, lambda s: "<RootPosition>inf ")
     (tmp_path / "inf.xml").write_text(bad)
-    with pytest.raises(ValueError, match=r"inf.xml: .*frame 2: RootPosition value 0 is 'inf', not finite"):
+    msg = r"inf.xml: .*frame 2: RootPosition value 0 is 'inf', not finite"
+    with pytest.raises(ValueError, match=msg):
         read_mmm(tmp_path / "inf.xml")
     bad = _nth_sub(text, r"<RootRotation>[^ ]+ ", 4, lambda s: "<RootRotation>0,5 ")
     (tmp_path / "comma.xml").write_text(bad)
@@ -520,13 +589,14 @@ def test_non_finite_and_non_numeric_values(mmm_dir, tmp_path):
 def test_inconsistent_timesteps(mmm_dir, tmp_path):
     text = (mmm_dir / WAVE).read_text()
     # the Kinematic sensor's last measurement at another time than the ModelPose one
-    bad = _nth_sub(text, r'<Measurement timestep="4.26">', 1, lambda s: '<Measurement timestep="4.27">')
+    bad = _nth_sub(text, r'timestep="4.26"', 1, lambda s: 'timestep="4.27"')
     (tmp_path / "t.xml").write_text(bad)
-    with pytest.raises(ValueError, match="Kinematic sensor has 427 measurements at other timesteps than the ModelPose"):
+    msg = "Kinematic sensor has 427 measurements at other timesteps than the ModelPose"
+    with pytest.raises(ValueError, match=msg):
         read_mmm(tmp_path / "t.xml")
-    bad = _nth_sub(text, r'<Measurement timestep="0.01">', 0, lambda s: '<Measurement timestep="0">')
+    bad = _nth_sub(text, r'timestep="0.01"', 0, lambda s: 'timestep="0"')
     (tmp_path / "dup.xml").write_text(bad)
-    with pytest.raises(ValueError, match="timestep 0.0 occurs more than once"):
+    with pytest.raises(ValueError, match="ModelPose sensor: timestep 0.0 occurs more than once"):
         read_mmm(tmp_path / "dup.xml")
 
 
@@ -549,17 +619,17 @@ def test_overwrite_refused_unless_asked(tmp_path):
 def test_bad_motions_are_refused_before_writing(tmp_path):
     m = _small_motion()
     cases = [
-        (m._replace(joint_angles=np.zeros((5, 2))), r"joint_angles must have shape \(5, 3\), got \(5, 2\)"),
-        (m._replace(root_position=np.full((5, 3), np.nan)), "root_position must be finite, got nan at frame 0"),
-        (m._replace(timestamps=np.array([0, 0.01, 0.01, 0.03, 0.04])), "strictly increasing, frame 2"),
-        (m._replace(joint_names=("a", "b", "a")), "joint_names must be unique, repeated: a"),
-        (m._replace(tcp_targets={"L": np.zeros((4, 3))}), r"tcp_targets\['L'\] must have shape \(5, 3\)"),
-        (m._replace(model=MMMModel(height=-1.0)), "model.height must be a positive number"),
-        (m._replace(format="1.0"), "format must be one of"),
-    ]  # fmt: skip
-    for k, (bad, msg) in enumerate(cases):
+        (dict(joint_angles=np.zeros((5, 2))), r"joint_angles must have shape \(5, 3\), got \(5, 2"),
+        (dict(root_position=np.full((5, 3), np.nan)), "root_position must be finite, got nan"),
+        (dict(timestamps=np.array([0, 0.01, 0.01, 0.03, 0.04])), "strictly increasing, frame 2"),
+        (dict(joint_names=("a", "b", "a")), "joint_names must be unique, repeated: a"),
+        (dict(tcp_targets={"L": np.zeros((4, 3))}), r"tcp_targets\['L'\] must have shape \(5, 3\)"),
+        (dict(model=MMMModel(height=-1.0)), "model.height must be a positive number"),
+        (dict(format="1.0"), "format must be one of"),
+    ]
+    for k, (change, msg) in enumerate(cases):
         with pytest.raises(ValueError, match=msg):
-            write_mmm(bad, tmp_path / f"{k}.xml")
+            write_mmm(m._replace(**change), tmp_path / f"{k}.xml")
         assert not (tmp_path / f"{k}.xml").exists()
     with pytest.raises(ValueError, match="well-formed"):
         write_mmm(m._replace(extra={"elements": ("<Broken>",)}), tmp_path / "raw.xml")

@@ -1,0 +1,29 @@
+"""Image pipeline (paper A, Section II-B): skin mask, shirt mask and figure gradient map, in JAX.
+
+Conventions: images are RGB ``uint8`` ``(H, W, 3)`` (OpenCV's BGR only on disk); pixel ``(u, v)``
+is column ``u``, row ``v``, with ``(0, 0)`` the centre of the top-left pixel (as in
+:mod:`jaxmocap.cameras`). Colour models are boxes in OpenCV's 8-bit HSV (H in [0, 180)). The
+conversions and filters reproduce OpenCV (``cvtColor``, ``inRange``, ``dilate``, ``Sobel``) and are
+tested against it. Every function takes one image; vmap over cameras, frames and sequences.
+"""
+
+from ._colour import HUE_RANGE as HUE_RANGE
+from ._colour import ColourModel as ColourModel
+from ._colour import check_rgb_image as check_rgb_image
+from ._colour import colour_mask as colour_mask
+from ._colour import colour_model_from_rgb as colour_model_from_rgb
+from ._colour import default_skin_model as default_skin_model
+from ._colour import hsv_planes as hsv_planes
+from ._colour import learn_colour_model as learn_colour_model
+from ._colour import mask_from_planes as mask_from_planes
+from ._colour import rgb_to_gray as rgb_to_gray
+from ._colour import rgb_to_hsv as rgb_to_hsv
+from ._colour import rgb_to_hsv_numpy as rgb_to_hsv_numpy
+from ._filters import dilate as dilate
+from ._filters import gradient_magnitude as gradient_magnitude
+from ._filters import integral_image as integral_image
+from ._filters import sobel as sobel
+from ._pipeline import ImageFeatures as ImageFeatures
+from ._pipeline import ImagePipeline as ImagePipeline
+from ._pipeline import process_image as process_image
+from ._pipeline import process_stereo as process_stereo

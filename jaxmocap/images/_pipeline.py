@@ -1,0 +1,172 @@
+"""The image pipeline of paper A, Section II-B: skin mask, shirt mask, figure gradient map.
+
+For each RGB image of a stereo pair (Fig. 1 of paper A):
+
+1. ``I_s``: binarised skin-colour image (a :class:`ColourModel` box in 8-bit HSV);
+2. the shirt-colour (figure-ground) mask, dilated by a ``dilation`` x ``dilation`` square so that
+   the contour between shirt and background lies inside it;
+3. ``I_g``: the Sobel gradient magnitude of the grey image, kept only inside the dilated shirt
+   mask and remapped to [0, 1] by ``min(|grad| / gradient_saturation, 1)``, the form the edge cue
+   (Eq. 1) expects.
+
+Functions take one image; :func:`process_stereo` vmaps over the two cameras. Sequences go through
+``lax.scan`` or ``jax.vmap`` at the call site (the pipeline is pure and has static shapes).
+"""
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Bool, Float, UInt8
+
+from ._colour import (
+    ColourModel,
+    check_rgb_image,
+    colour_model_from_rgb,
+    default_skin_model,
+    hsv_planes,
+    learn_colour_model,
+    mask_from_planes,
+    rgb_to_gray,
+)
+from ._filters import dilate, gradient_magnitude
+
+
+class ImageFeatures(NamedTuple):
+    """Outputs of the pipeline for one image (or, stacked, for ``C`` cameras / ``T`` frames)."""
+
+    skin: Bool[Array, "*batch H W"]
+    """Binarised skin-colour image ``I_s``."""
+    shirt: Bool[Array, "*batch H W"]
+    """Shirt-colour (figure-ground) mask, not dilated."""
+    gradient: Float[Array, "*batch H W"]
+    """Gradient map ``I_g`` in [0, 1] (float32), zero outside the dilated shirt mask."""
+    valid: Bool[Array, " *batch"]
+    """False for an image without contrast (all black, all white, a dropped frame): its gradient
+    map is zero and downstream filters treat the frame as unobserved (the masks are left as
+    computed)."""
+
+
+class ImagePipeline(eqx.Module):
+    """Parameters of the image pipeline. Colour models and scales are data (arrays); only the
+    dilation size is static (it sets the filter's shape)."""
+
+    skin: ColourModel
+    """Skin-colour model (default :func:`default_skin_model`)."""
+    shirt: ColourModel
+    """Shirt-colour model (:func:`colour_model_from_rgb` or :func:`learn_colour_model`)."""
+    gradient_saturation: Float[Array, ""]
+    """Sobel magnitude that maps to 1 in ``I_g`` (a step of ``gradient_saturation / 4`` grey
+    levels saturates)."""
+    min_contrast: Float[Array, ""]
+    """An image whose grey levels span less than this is flagged ``valid = False``."""
+    dilation: int = eqx.field(static=True)
+    """Side of the square that dilates the shirt mask (odd; 9 as in DESIGN.md)."""
+
+    def __init__(
+        self,
+        shirt: ColourModel,
+        skin: ColourModel | None = None,
+        *,
+        gradient_saturation: float = 255.0,
+        min_contrast: float = 8.0,
+        dilation: int = 9,
+    ):
+        if not isinstance(shirt, ColourModel):
+            raise ValueError(
+                "shirt must be a ColourModel (colour_model_from_rgb or learn_colour_model); "
+                f"got {type(shirt).__name__}"
+            )
+        if skin is not None and not isinstance(skin, ColourModel):
+            raise ValueError(f"skin must be a ColourModel or None; got {type(skin).__name__}")
+        if isinstance(dilation, bool) or int(dilation) != dilation or dilation < 1:
+            raise ValueError(f"dilation must be a positive odd integer; got {dilation!r}")
+        if not dilation % 2:
+            raise ValueError(f"dilation must be a positive odd integer; got {dilation!r}")
+        for name, value in (("gradient_saturation", gradient_saturation),
+                            ("min_contrast", min_contrast)):  # fmt: skip
+            if not isinstance(value, jax.core.Tracer):
+                v = float(value)
+                if not (np.isfinite(v) and (v > 0 or (name == "min_contrast" and v >= 0))):
+                    raise ValueError(f"{name} must be a finite positive number; got {value!r}")
+        self.skin = default_skin_model() if skin is None else skin
+        self.shirt = shirt
+        self.gradient_saturation = jnp.asarray(gradient_saturation, dtype=jnp.float32)
+        self.min_contrast = jnp.asarray(min_contrast, dtype=jnp.float32)
+        self.dilation = int(dilation)
+
+    @classmethod
+    def from_shirt_colour(cls, rgb: ArrayLike, **kwargs) -> "ImagePipeline":
+        """Pipeline whose shirt model is :func:`colour_model_from_rgb` of ``rgb`` (other keyword
+        arguments go to the constructor)."""
+        return cls(colour_model_from_rgb(rgb), **kwargs)
+
+    @classmethod
+    def from_first_frame(
+        cls, image: UInt8[ArrayLike, "H W 3"], shirt_region, **kwargs
+    ) -> "ImagePipeline":
+        """Pipeline whose shirt model is learned from ``shirt_region`` of ``image`` (a box
+        ``(x, y, width, height)`` or a boolean mask; :func:`learn_colour_model`)."""
+        return cls(learn_colour_model(image, shirt_region), **kwargs)
+
+
+def _features(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> ImageFeatures:
+    h, s, v = hsv_planes(image)
+    skin = mask_from_planes(h, s, v, pipeline.skin)
+    shirt = mask_from_planes(h, s, v, pipeline.shirt)
+    skin, shirt = jax.lax.optimization_barrier((skin, shirt))
+    figure = dilate(shirt, pipeline.dilation)
+    gray = rgb_to_gray(image)
+    mag = gradient_magnitude(gray)
+    gradient = jnp.where(figure, jnp.minimum(mag / pipeline.gradient_saturation, 1.0), 0.0)
+    span = jnp.max(gray).astype(jnp.float32) - jnp.min(gray).astype(jnp.float32)
+    valid = span >= pipeline.min_contrast
+    # The raw masks are outputs, so XLA materialises them once; masking them with ``valid`` here
+    # would let it fuse (and repeat) the HSV arithmetic into every tap of the dilation, 5-10x
+    # slower. Consumers read ``valid`` instead (an image without contrast has no skin anyway
+    # unless it is uniformly skin-coloured).
+    gradient = jnp.where(valid, gradient, 0.0).astype(jnp.float32)
+    return ImageFeatures(skin=skin, shirt=shirt, gradient=gradient, valid=valid)
+
+
+def process_image(pipeline: ImagePipeline, image: UInt8[ArrayLike, "H W 3"]) -> ImageFeatures:
+    """Run the pipeline on one RGB image.
+
+    Args:
+        pipeline: parameters.
+        image: RGB ``uint8`` image ``(H, W, 3)``.
+
+    Returns:
+        :class:`ImageFeatures` (skin, shirt, gradient in [0, 1], valid). An image without
+        contrast gives a zero gradient and ``valid = False``.
+    """
+    check_rgb_image(image)
+    return _features(pipeline, jnp.asarray(image))
+
+
+def process_stereo(
+    pipeline: ImagePipeline,
+    left: UInt8[ArrayLike, "H W 3"],
+    right: UInt8[ArrayLike, "H W 3"],
+) -> ImageFeatures:
+    """Run the pipeline on a stereo pair, vmapped over the two cameras.
+
+    Args:
+        pipeline: parameters (the same colour models for both cameras).
+        left: left RGB ``uint8`` image.
+        right: right RGB ``uint8`` image of the same size.
+
+    Returns:
+        :class:`ImageFeatures` with a leading camera axis ``C = 2`` (left, right).
+    """
+    check_rgb_image(left, "left image")
+    check_rgb_image(right, "right image")
+    if tuple(np.shape(left)) != tuple(np.shape(right)):
+        raise ValueError(
+            "left and right images must have the same size; got "
+            f"{tuple(np.shape(left))} and {tuple(np.shape(right))}"
+        )
+    pair = jnp.stack([jnp.asarray(left), jnp.asarray(right)])
+    return jax.vmap(_features, in_axes=(None, 0))(pipeline, pair)
