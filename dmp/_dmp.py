@@ -69,6 +69,7 @@ from jaxtyping import Array, ArrayLike, Float
 from ._checks import as_float_array, check_demonstration, check_vector, float_leaf
 from ._derivatives import local_polynomial_derivatives
 
+
 VARIANTS = ("original", "hoffmann", "scaled")
 INTEGRATORS = ("rk4", "euler")
 METHODS = ("lstsq", "lwr")

@@ -33,6 +33,7 @@ from jaxtyping import Array, ArrayLike, Float
 from ._checks import as_float_array, check_demonstration, check_vector, float_leaf
 from ._dmp import DEFAULT_ALPHA_X, DMP, learn_dmp
 
+
 MEANS = ("linear", "constant", "zero")
 
 
@@ -183,7 +184,7 @@ def generalize_lwr(
     query: Float[ArrayLike, " Q"],
     *,
     bandwidth: Float[ArrayLike, " Q"] | None = None,
-    ridge: float = 1e-9,
+    ridge: float = 1e-12,
 ) -> DMP:
     """DMP parameters for ``query`` by locally weighted (affine) regression over the examples.
 
@@ -198,6 +199,11 @@ def generalize_lwr(
     """
     q = _check_query(lib, query)
     h = default_bandwidth(lib) if bandwidth is None else jnp.asarray(bandwidth, q.dtype)
+    return _generalize_lwr_jit(lib, q, h, ridge)
+
+
+@eqx.filter_jit
+def _generalize_lwr_jit(lib, q, h, ridge):
     dq = lib.queries - q[None, :]
     a = jnp.exp(-0.5 * jnp.sum((dq / h) ** 2, axis=1))
     a = a / jnp.max(a)
@@ -246,24 +252,28 @@ def _mean_basis(mean: str, q: Array) -> Array:
 
 
 def _gp_solve(hp: GPRHyperparameters, mean: str, q: Array, y: Array):
-    """Cholesky factor of K, mean coefficients (GLS) and the residual weights K^-1 (y - H^T b)."""
+    """Cholesky factor of K, log det of H K^-1 H^T, GLS mean coefficients, K^-1 (y - H^T b).
+
+    The generalised least squares is solved in whitened form, ``L^-1 H^T b ~ L^-1 y`` by QR,
+    which stays accurate when K is nearly singular (tiny noise).
+    """
     e = q.shape[0]
     k = _kernel(hp, q, q) + hp.noise_std**2 * jnp.eye(e, dtype=q.dtype)
     chol = jnp.linalg.cholesky(k)
-
-    def kinv(v):
-        return jax.scipy.linalg.cho_solve((chol, True), v)
-
     ht = _mean_basis(mean, q)  # (E, m)
     if ht.shape[1] > 0:
-        a = ht.T @ kinv(ht)  # H K^-1 H^T
-        coef = jnp.linalg.solve(a, ht.T @ kinv(y))  # (m, P)
+        hw = jax.scipy.linalg.solve_triangular(chol, ht, lower=True)
+        yw = jax.scipy.linalg.solve_triangular(chol, y, lower=True)
+        qm, r = jnp.linalg.qr(hw)
+        coef = jax.scipy.linalg.solve_triangular(r, qm.T @ yw, lower=False)  # (m, P)
+        logdet_a = 2.0 * jnp.sum(jnp.log(jnp.abs(jnp.diag(r))))
         resid = y - ht @ coef
     else:
-        a = jnp.zeros((0, 0), q.dtype)
         coef = jnp.zeros((0, y.shape[1]), q.dtype)
+        logdet_a = jnp.zeros((), q.dtype)
         resid = y
-    return chol, a, coef, kinv(resid), resid
+    alpha = jax.scipy.linalg.cho_solve((chol, True), resid)
+    return chol, logdet_a, ht.shape[1], coef, alpha, resid
 
 
 def generalize_gpr(
@@ -287,8 +297,15 @@ def generalize_gpr(
         The generalised :class:`DMP`.
     """
     q = _check_query(lib, query)
+    if mean not in MEANS:
+        raise ValueError(f"mean must be one of {MEANS}, got {mean!r}")
     hp = default_gpr_hyperparameters(lib) if hyperparameters is None else hyperparameters
-    _, _, coef, alpha, _ = _gp_solve(hp, mean, lib.queries, _outputs(lib))
+    return _generalize_gpr_jit(lib, q, hp, mean)
+
+
+@eqx.filter_jit
+def _generalize_gpr_jit(lib, q, hp, mean):
+    _, _, _, coef, alpha, _ = _gp_solve(hp, mean, lib.queries, _outputs(lib))
     kstar = _kernel(hp, q[None, :], lib.queries)[0]  # (E,)
     out = _mean_basis(mean, q[None, :])[0] @ coef + kstar @ alpha
     return _dmp_from_output(lib, out)
@@ -299,12 +316,14 @@ def _standardized_outputs(lib: MovementLibrary, mean: str) -> Array:
     y = _outputs(lib)
     ht = _mean_basis(mean, lib.queries)
     if ht.shape[1] > 0:
-        y = y - ht @ jnp.linalg.lstsq(ht, y)[0]
+        qm, r = jnp.linalg.qr(ht)
+        y = y - ht @ jax.scipy.linalg.solve_triangular(r, qm.T @ y, lower=False)
     s = jnp.std(y, axis=0)
     keep = s > 1e-12 * (1.0 + jnp.max(jnp.abs(_outputs(lib)), axis=0))
     return jnp.where(keep, y / jnp.where(keep, s, 1.0), 0.0)
 
 
+@eqx.filter_jit
 def gpr_log_marginal_likelihood(
     hp: GPRHyperparameters, lib: MovementLibrary, *, mean: str = "linear"
 ) -> Float[Array, ""]:
@@ -313,11 +332,9 @@ def gpr_log_marginal_likelihood(
     Constant columns (e.g. a start shared by all examples) contribute nothing.
     """
     y = _standardized_outputs(lib, mean)
-    chol, a, _, alpha, resid = _gp_solve(hp, mean, lib.queries, y)
+    chol, logdet_a, m, _, alpha, resid = _gp_solve(hp, mean, lib.queries, y)
     e, p = y.shape
-    m = a.shape[0]
     logdet_k = 2.0 * jnp.sum(jnp.log(jnp.diag(chol)))
-    logdet_a = jnp.linalg.slogdet(a)[1] if m > 0 else 0.0
     quad = jnp.sum(resid * alpha)
     return -0.5 * quad - 0.5 * p * (logdet_k + logdet_a) - 0.5 * p * (e - m) * jnp.log(2 * jnp.pi)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
+
 _SMALL = 1e-6  # below this angle (rad) the Taylor branches are exact to float64 rounding
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from ._pinhole import SUPPORTED_NUM_DISTORTION
 from ._stereo import StereoRig, stereo_extrinsics
 
+
 CALIBRATION_FIELDS = ("image_width", "image_height", "K1", "D1", "K2", "D2", "R", "T")
 """Fields a stereo calibration file must hold."""
 

@@ -16,6 +16,7 @@ coordinates follow OpenCV: ``(0, 0)`` is the centre of the top-left pixel, ``u``
 and ``v`` downwards, so the image covers ``[-0.5, width - 0.5) x [-0.5, height - 0.5)``.
 """
 
+import functools
 from typing import NamedTuple
 
 import equinox as eqx
@@ -25,6 +26,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from kinematics import safe_norm
+
 
 SUPPORTED_NUM_DISTORTION = (0, 4, 5, 8)
 """Distortion vector lengths accepted (none, OpenCV's 4, 5 and 8 coefficient models)."""
@@ -320,7 +322,9 @@ def undistort_normalized(
     closed-form 2x2 Jacobian (a step is kept only if it does not increase the residual). With
     ``iterations=5, newton_steps=0`` this is exactly ``cv2.undistortPoints`` with its default
     criteria; the Newton steps make the result exact to rounding wherever the model is invertible.
-    The fixed number of steps keeps it jittable, vmappable and differentiable.
+    The fixed number of steps keeps it jittable and vmappable; derivatives (forward and reverse,
+    w.r.t. the points and the coefficients) come from the implicit function theorem on
+    ``distort(x) = x_d``, i.e. they are those of the exact inverse.
 
     Args:
         distortion: ``(k1, k2, p1, p2[, k3[, k4, k5, k6]])``.
@@ -337,11 +341,34 @@ def undistort_normalized(
     if distortion.shape[-1] == 0:
         return xy_d
     k = _padded_distortion(distortion).astype(xy_d.dtype)
+    return _undistort_k(k, xy_d, iterations, newton_steps)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(2, 3))
+def _undistort_k(k: Array, xy_d: Array, iterations: int, newton_steps: int) -> Array:
     x0, y0 = xy_d[..., 0], xy_d[..., 1]
     carry = (k, x0, y0, x0, y0, jnp.ones(x0.shape, dtype=bool))
     _, _, _, x, y, _ = jax.lax.fori_loop(0, iterations, _fixed_point_step, carry)
     _, _, _, x, y = jax.lax.fori_loop(0, newton_steps, _newton_step, (k, x0, y0, x, y))
     return jnp.stack([x, y], -1)
+
+
+@_undistort_k.defjvp
+def _undistort_k_jvp(iterations, newton_steps, primals, tangents):
+    # Implicit function theorem on distort(k, x) = x_d: J_x dx = dx_d - (d distort / dk) dk, with
+    # the closed-form 2x2 J_x. The derivative is that of the exact inverse (not of the unrolled
+    # iterations), so it is exact wherever the solve converged.
+    k, xy_d = primals
+    dk, dxy_d = tangents
+    xy = _undistort_k(k, xy_d, iterations, newton_steps)
+    x, y = xy[..., 0], xy[..., 1]
+    _, (dxd_k, dyd_k) = jax.jvp(lambda kk: _distort_k(kk, x, y), (k,), (dk,))
+    _, _, a, b, d = _distort_jac_k(k, x, y)
+    det = a * d - b * b
+    det = jnp.where(jnp.abs(det) > 1e-12, det, 1.0)
+    rx = dxy_d[..., 0] - dxd_k
+    ry = dxy_d[..., 1] - dyd_k
+    return xy, jnp.stack([(d * rx - b * ry) / det, (a * ry - b * rx) / det], -1)
 
 
 def world_to_camera(

@@ -394,8 +394,9 @@ def triangulate_refined(
 
     Starts at :func:`triangulate` and takes ``steps`` Gauss-Newton steps on
     ``C(X) = |project_l(X) - x_l|^2 + |project_r(X) - x_r|^2`` (distortion included, Jacobians by
-    forward AD, 1e-12 relative damping, a step that raises the error is rejected). The iterations
-    carry no derivatives: a custom JVP gives the implicit-function derivative
+    forward AD, 1e-12 relative damping, a step that raises the error is rejected) and one Newton
+    polish with the exact Hessian (kept if it lowers ``|grad C|``). The iterations carry no
+    derivatives: a custom JVP gives the implicit-function derivative
     ``dX*/dtheta = -H^-1 d(grad C)/dtheta`` (exact Hessian ``H``) with respect to the pixels and
     the rig parameters, for forward and reverse mode. Without distortion the minimiser is the
     "optimal" triangulation of Hartley and Sturm (``cv2.correctMatches`` followed by

@@ -11,6 +11,7 @@ from scipy.integrate import solve_ivp
 
 import dmp
 
+
 NB = 12  # basis functions in the small random DMPs of this file
 NS = 300  # samples per rollout: one size for (nearly) all tests keeps the number of compiles low
 

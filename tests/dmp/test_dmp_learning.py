@@ -10,6 +10,7 @@ import pytest
 
 import dmp
 
+
 Y0 = np.array([0.40, -0.20, 0.10])
 G = np.array([0.55, 0.25, 0.12])  # the z axis moves 20 mm only
 BUMP = np.array([0.05, 0.0, 0.15])

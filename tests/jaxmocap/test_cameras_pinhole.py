@@ -13,6 +13,7 @@ import pytest
 
 from jaxmocap import cameras as jc
 
+
 DIST = {
     0: np.zeros(0),
     4: np.array([-0.21, 0.07, 1.2e-3, -6e-4]),

@@ -15,6 +15,7 @@ import pytest
 
 from jaxmocap import cameras as jc
 
+
 N = 40
 DIST8 = np.array([-0.25, 0.08, 8e-4, -4e-4, -0.01, 0.015, -0.008, 0.002])
 
