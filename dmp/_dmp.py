@@ -287,6 +287,7 @@ def forcing_targets(
     return x, f + hoffmann * k * (g - y0) * x[:, None]
 
 
+@jax.jit(static_argnames=("method", "regularization"))
 def fit_weights(
     x: Float[Array, " T"],
     targets: Float[Array, "T D"],

@@ -354,19 +354,27 @@ def _gradient_one(p: Array, rig: StereoRig, a: Array, b: Array) -> Array:
     return J.T @ r
 
 
+def _gradient_polish_step(_, carry):
+    """Gauss-Newton step kept if it lowers |J^T r| (the gradient), not the cost.
+
+    Near the optimum the cost is too flat along the depth direction (its change is below its
+    rounding) for the cost test of :func:`_gauss_newton_step` to tell steps of ~1e-10 m apart;
+    the gradient still can.
+    """
+    rig, a, b, p = carry
+    J, r = _jacobian_and_residuals(rig, p, a, b)
+    g = J.T @ r
+    JtJ = J.T @ J
+    cand = p - jnp.linalg.solve(JtJ + 1e-12 * jnp.trace(JtJ) * jnp.eye(3, dtype=JtJ.dtype), g)
+    g_new = _gradient_one(cand, rig, a, b)
+    better = jnp.all(jnp.isfinite(cand)) & (jnp.sum(g_new * g_new) <= jnp.sum(g * g))
+    return rig, a, b, jnp.where(better, cand, p)
+
+
 @functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
 def _refine_one(rig: StereoRig, X0: Array, a: Array, b: Array, steps: int) -> Array:
     X = jax.lax.fori_loop(0, steps, _gauss_newton_step, (rig, a, b, X0))[3]
-    # Polish with one exact-Hessian Newton step on grad C = 0: near the optimum the cost is too
-    # flat along the depth direction for the cost test above to tell steps of ~1e-10 m apart,
-    # the gradient still is. Kept only if it does not increase |grad C|.
-    g = _gradient_one(X, rig, a, b)
-    H = jax.jacfwd(_gradient_one)(X, rig, a, b)
-    H = H + 1e-15 * jnp.abs(jnp.trace(H)) * jnp.eye(3, dtype=H.dtype)
-    cand = X - jnp.linalg.solve(H, g)
-    g_new = _gradient_one(cand, rig, a, b)
-    ok = jnp.all(jnp.isfinite(cand)) & (jnp.sum(g_new * g_new) <= jnp.sum(g * g))
-    return jnp.where(ok, cand, X)
+    return jax.lax.fori_loop(0, 2, _gradient_polish_step, (rig, a, b, X))[3]
 
 
 @_refine_one.defjvp
@@ -394,8 +402,8 @@ def triangulate_refined(
 
     Starts at :func:`triangulate` and takes ``steps`` Gauss-Newton steps on
     ``C(X) = |project_l(X) - x_l|^2 + |project_r(X) - x_r|^2`` (distortion included, Jacobians by
-    forward AD, 1e-12 relative damping, a step that raises the error is rejected) and one Newton
-    polish with the exact Hessian (kept if it lowers ``|grad C|``). The iterations carry no
+    forward AD, 1e-12 relative damping, a step that raises the error is rejected), then two
+    polishing steps kept if they lower ``|grad C|``. The iterations carry no
     derivatives: a custom JVP gives the implicit-function derivative
     ``dX*/dtheta = -H^-1 d(grad C)/dtheta`` (exact Hessian ``H``) with respect to the pixels and
     the rig parameters, for forward and reverse mode. Without distortion the minimiser is the
@@ -415,6 +423,7 @@ def triangulate_refined(
     xr = jnp.asarray(pixels_right, dtype=rig.right.intrinsics.dtype)
     _check_pixels(xl, "pixels_left")
     _check_pixels(xr, "pixels_right")
-    X0 = jax.lax.stop_gradient(triangulate(rig, xl, xr))
+    sg = jax.lax.stop_gradient  # the start point does not influence the optimum
+    X0 = triangulate(sg(rig), sg(xl), sg(xr))
     one = lambda X, a, b: _refine_one(rig, X, a, b, steps)
     return jnp.vectorize(one, signature="(3),(2),(2)->(3)")(X0, xl, xr)

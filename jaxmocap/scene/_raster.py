@@ -186,54 +186,80 @@ def _quad(g: PixelRays, m: np.ndarray) -> np.ndarray:
     return (row + col) + _F(2.0 * m[0, 1]) * g.xy
 
 
-def _sphere_t(dd, dc, c2r2):
-    """First hit of a sphere: dc = d.c, c2r2 = |c|^2 - r^2."""
+def _sphere_t(dd, dc, c2r2, front: bool = True):
+    """First hit of a sphere: dc = d.c, c2r2 = |c|^2 - r^2 (front: the sphere lies in z > 0)."""
     disc = dc * dc - dd * _F(c2r2)
     t = (dc - np.sqrt(disc)) / dd
-    return np.where((disc >= 0) & (t > 0), t, _F(np.inf))
+    ok = disc >= 0 if front else (disc >= 0) & (t > 0)
+    return np.where(ok, t, _F(np.inf))
 
 
 def sphere_hit(g: PixelRays, c, r, light):
     """(t, n.l) of the sphere (c, r) for the rays of ``g`` (t = inf where missed)."""
     c = np.asarray(c, np.float64)
-    t = _sphere_t(g.dd, _lin(g, c), float(c @ c - r * r))
+    t = _sphere_t(g.dd, _lin(g, c), float(c @ c - r * r), front=bool(c[2] - r > 0))
     nl = (t * _lin(g, light) - _F(c @ light)) * _F(1.0 / r)
     return t, nl
 
 
-def round_cone_hit(g: PixelRays, a, b, ra, rb, light):
-    """(t, n.l) of the round cone with end spheres (a, ra), (b, rb) (see the module docstring)."""
+def _sub(g: PixelRays, box) -> PixelRays:
+    v0, v1, u0, u1 = box
+    return PixelRays(g.x[:, u0:u1], g.y[v0:v1], g.xx[:, u0:u1], g.yy[v0:v1], g.xy[v0:v1, u0:u1],
+                     g.dd[v0:v1, u0:u1])  # fmt: skip
+
+
+def round_cone_hit(g: PixelRays, a, b, ra, rb, light, sphere_boxes=None):
+    """(t, n.l) of the round cone with end spheres (a, ra), (b, rb) (see the module docstring).
+
+    ``sphere_boxes``: optional (box_a, box_b) sub-windows of ``g`` (v0, v1, u0, u1) outside of
+    which the end spheres are not seen (None: not seen at all); by default the whole window.
+    """
     a, b, light = (np.asarray(v, np.float64) for v in (a, b, light))
     axis = b - a
     length = float(np.sqrt(axis @ axis))
     if length <= abs(ra - rb) * (1.0 + 1e-9) or length == 0.0:  # one sphere holds the other
         return sphere_hit(g, a, ra, light) if ra >= rb else sphere_hit(g, b, rb, light)
+    h, w = g.dd.shape
+    if sphere_boxes is None:
+        sphere_boxes = ((0, h, 0, w), (0, h, 0, w))
+    front = bool(min(a[2] - ra, b[2] - rb) > 0)
     u = axis / length
     sa = (ra - rb) / length
     ca2 = 1.0 - sa * sa
     ca = math.sqrt(ca2)
     wu = -float(a @ u)  # (o - a).u with the camera centre o = 0
-    du, da, db, dl = _lin(g, u), _lin(g, a), _lin(g, b), _lin(g, light)
+    du, da, dl = _lin(g, u), _lin(g, a), _lin(g, light)
     qa = _F(ca2) * g.dd - du * du
-    qb = _F(ra * sa - wu) * du - _F(ca2) * da
+    nqb = _F(ca2) * da - _F(ra * sa - wu) * du  # minus the half linear coefficient
     qc = _F(ca2 * float(a @ a) - wu * wu + 2.0 * ra * sa * wu - ra * ra)
-    sq = np.sqrt(qb * qb - qa * qc)
+    sq = np.sqrt(nqb * nqb - qa * qc)
     lo, hi = _F(ra * sa), _F(length + rb * sa)
-    t_cone = np.full(qa.shape, np.inf, dtype=_F)
-    for root in ((-qb - sq) / qa, (-qb + sq) / qa):
-        s = _F(wu) + root * du
-        t_cone = np.where((s >= lo) & (s <= hi) & (root > 0) & (root < t_cone), root, t_cone)
-    ta = _sphere_t(g.dd, da, float(a @ a - ra * ra))
-    tb = _sphere_t(g.dd, db, float(b @ b - rb * rb))
-    t = np.minimum(t_cone, np.minimum(ta, tb))
-    # normals: sphere parts (P - c) / r; cone part cos(alpha) e_radial + sin(alpha) u
-    ul = float(u @ light)
+    # at most one root lies on the patch between the tangent circles when qa < 0 (the other is
+    # on the far nappe); when qa > 0 the smaller root (-) is the entry
+    t1 = (nqb - sq) / qa
+    s1 = _F(wu) + t1 * du
+    t2 = (nqb + sq) / qa
+    s2 = _F(wu) + t2 * du
+    ok1 = (s1 >= lo) & (s1 <= hi)
+    ok2 = (s2 >= lo) & (s2 <= hi)
+    if not front:
+        ok1 &= t1 > 0
+        ok2 &= t2 > 0
+    t = np.where(ok1, t1, np.where(ok2, t2, _F(np.inf)))
+    # cone normal cos(alpha) e_radial + sin(alpha) u; sphere parts (P - c) / r
+    ul, al = float(u @ light), float(a @ light)
     s = _F(wu) + t * du
-    rho = (_F(ra) - s * _F(sa)) * _F(1.0 / ca)
-    nl_cone = _F(ca) * (t * dl - _F(a @ light) - s * _F(ul)) / rho + _F(sa * ul)
-    nl_a = (t * dl - _F(a @ light)) * _F(1.0 / ra)
-    nl_b = (t * dl - _F(b @ light)) * _F(1.0 / rb)
-    nl = np.where(t == t_cone, nl_cone, np.where(t == ta, nl_a, nl_b))
+    nl = (t * dl - _F(al) - s * _F(ul)) * (_F(ca2) / (_F(ra) - s * _F(sa))) + _F(sa * ul)
+    for c, r, box in ((a, ra, sphere_boxes[0]), (b, rb, sphere_boxes[1])):
+        if box is None:
+            continue
+        sg = _sub(g, box)
+        ts = _sphere_t(sg.dd, _lin(sg, c), float(c @ c - r * r), front)
+        v0, v1, u0, u1 = box
+        tv, nv = t[v0:v1, u0:u1], nl[v0:v1, u0:u1]
+        m = ts < tv
+        np.copyto(tv, ts, where=m)
+        np.copyto(nv, (ts * dl[v0:v1, u0:u1] - _F(c @ light)) * _F(1.0 / r), where=m)
     return t, nl
 
 
@@ -254,7 +280,13 @@ def quadric_hit(g: PixelRays, c, axes, semi, length, light):
     qb = _lin(g, gc)
     disc = qb * qb - qa * _F(c @ gc - 1.0)
     t = (qb - np.sqrt(disc)) / qa
-    ok = (disc >= 0) & (t > 0)
+    ok = disc >= 0
+    if length > 0:
+        z_min = min(c[2], c[2] + length * axes[2, 2]) - max(semi[0], semi[1])
+    else:
+        z_min = c[2] - np.max(semi)
+    if z_min <= 0:  # the primitive may reach behind the camera
+        ok &= t > 0
     z = None
     if length > 0:
         e3 = axes[:, 2]
@@ -279,29 +311,35 @@ def _hair(g: PixelRays, t, c, axes, semi):
 # ----------------------------------------------------------------------------- boxes
 
 
-def sphere_box(view: View, c, r) -> tuple[int, int, int, int] | None:
-    """Pixel box (v0, v1, u0, u1) (half-open) holding the image of a sphere, None if not seen.
+def sphere_box(view: View, c, r, *, clip: bool = True):
+    """Pixel box (v0, v1, u0, u1) (half-open) holding the image of a sphere.
 
     The bounds are exact: the tangent planes through the camera centre that contain the y axis
-    (``x = k z``) satisfy ``(X - k Z)^2 = r^2 (1 + k^2)``; likewise for ``y = m z``.
+    (``x = k z``) satisfy ``(X - k Z)^2 = r^2 (1 + k^2)``; likewise for ``y = m z``. A sphere that
+    reaches the camera plane gets the whole image. With ``clip`` the box is cut to the image and
+    None returned when it is empty; without, it may extend beyond the image (for unions).
     """
     x, y, z = (float(v) for v in c)
-    if z + r <= 1e-6:
+    if z - r <= 1e-3:  # reaches the camera plane (or lies behind it): be conservative
+        box = (0, view.height, 0, view.width)
+    else:
+        den = z * z - r * r
+
+        def bounds(p):
+            root = r * math.sqrt(max(p * p + den, 0.0))
+            return (p * z - root) / den, (p * z + root) / den
+
+        kx0, kx1 = bounds(x)
+        ky0, ky1 = bounds(y)
+        box = (math.floor(view.fy * ky0 + view.cy) - 1, math.ceil(view.fy * ky1 + view.cy) + 2,
+               math.floor(view.fx * kx0 + view.cx) - 1, math.ceil(view.fx * kx1 + view.cx) + 2)  # fmt: skip
+    return _clip(view, box) if clip else box
+
+
+def _clip(view: View, box):
+    if box is None:
         return None
-    if z - r <= 1e-3:  # the sphere reaches the camera plane: anything may be covered
-        return 0, view.height, 0, view.width
-    den = z * z - r * r
-
-    def bounds(p):
-        root = r * math.sqrt(max(p * p + den, 0.0))
-        return (p * z - root) / den, (p * z + root) / den
-
-    kx0, kx1 = bounds(x)
-    ky0, ky1 = bounds(y)
-    u0 = math.floor(view.fx * kx0 + view.cx) - 1
-    u1 = math.ceil(view.fx * kx1 + view.cx) + 2
-    v0 = math.floor(view.fy * ky0 + view.cy) - 1
-    v1 = math.ceil(view.fy * ky1 + view.cy) + 2
+    v0, v1, u0, u1 = box
     u0, v0 = max(u0, 0), max(v0, 0)
     u1, v1 = min(u1, view.width), min(v1, view.height)
     if u0 >= u1 or v0 >= v1:
@@ -315,6 +353,12 @@ def _union(boxes):
         return None
     return (min(b[0] for b in boxes), max(b[1] for b in boxes), min(b[2] for b in boxes),
             max(b[3] for b in boxes))  # fmt: skip
+
+
+def hull_box(view: View, spheres) -> tuple[int, int, int, int] | None:
+    """Clipped pixel box of the convex hull of spheres ``[(c, r), ...]`` (the union of their
+    unclipped boxes: the bounding box of a union contains its convex hull)."""
+    return _clip(view, _union([sphere_box(view, c, r, clip=False) for c, r in spheres]))
 
 
 def _window(rays: PixelRays, box) -> PixelRays:
@@ -339,32 +383,43 @@ def make_buffers(view: View) -> Buffers:
     return Buffers(np.full(shape, np.inf, _F), np.zeros(shape, np.uint8), np.zeros(shape, _F))
 
 
+def _relative(box, outer):
+    if box is None:
+        return None
+    return box[0] - outer[0], box[1] - outer[0], box[2] - outer[2], box[3] - outer[2]
+
+
 def _primitive_jobs(view: View, prims: CameraPrimitives, full_frame: bool):
-    """(box, kind, index) of every primitive that may be seen."""
+    """(box, kind, index, sphere sub-boxes) of every primitive that may be seen."""
     full = (0, view.height, 0, view.width)
     jobs = []
     for i in range(prims.cone_part.shape[0]):
-        box = _union([sphere_box(view, prims.cone_a[i], prims.cone_ra[i]),
-                      sphere_box(view, prims.cone_b[i], prims.cone_rb[i])])  # fmt: skip
-        if box is not None:
-            jobs.append((full if full_frame else box, 0, i))
+        ends = [(prims.cone_a[i], prims.cone_ra[i]), (prims.cone_b[i], prims.cone_rb[i])]
+        box = hull_box(view, ends)
+        if box is None:
+            continue
+        if full_frame:  # the naive peer: every ray of the image against every surface
+            jobs.append((full, 0, i, None))
+        else:
+            subs = tuple(_relative(sphere_box(view, c, r), box) for c, r in ends)
+            jobs.append((box, 0, i, subs))
     for i in range(prims.q_part.shape[0]):
         c, semi, length = prims.q_centre[i], prims.q_semi[i], prims.q_length[i]
         if length > 0:
             r = float(max(semi[0], semi[1]))
-            box = _union([sphere_box(view, c, r), sphere_box(view, c + length * prims.q_axes[i][:, 2], r)])
+            box = hull_box(view, [(c, r), (c + length * prims.q_axes[i][:, 2], r)])
         else:
-            box = sphere_box(view, c, float(semi.max()))
+            box = hull_box(view, [(c, float(semi.max()))])
         if box is not None:
-            jobs.append((full if full_frame else box, 1, i))
+            jobs.append((full if full_frame else box, 1, i, None))
     return jobs
 
 
-def cast_primitive(g: PixelRays, prims: CameraPrimitives, kind: int, i: int, light):
+def cast_primitive(g: PixelRays, prims: CameraPrimitives, kind: int, i: int, light, sub=None):
     """(t, n.l, part) of one primitive over the rays ``g``; part is a scalar or an array."""
     if kind == 0:
         t, nl = round_cone_hit(g, prims.cone_a[i], prims.cone_b[i], float(prims.cone_ra[i]),
-                               float(prims.cone_rb[i]), light)  # fmt: skip
+                               float(prims.cone_rb[i]), light, sub)  # fmt: skip
         return t, nl, prims.cone_part[i]
     c, axes, semi, length = prims.q_centre[i], prims.q_axes[i], prims.q_semi[i], float(prims.q_length[i])
     t, nl, z = quadric_hit(g, c, axes, semi, length, light)
@@ -381,13 +436,14 @@ def rasterize(view: View, prims: CameraPrimitives, light_cam, buf: Buffers, *,
     """Depth-buffer all primitives into ``buf``; returns the box that was touched (or None).
 
     Each primitive is cast only inside the pixel box of its bounding spheres (``full_frame``:
-    over the whole image, the slow peer used to check the boxes). Ties keep the earlier primitive.
+    every primitive over the whole image, the naive peer that checks the boxes). Ties keep the
+    earlier primitive.
     """
     jobs = _primitive_jobs(view, prims, full_frame)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        for box, kind, i in jobs:
+        for box, kind, i, sub in jobs:
             g = _window(view.rays, box)
-            t, nl, part = cast_primitive(g, prims, kind, i, light_cam)
+            t, nl, part = cast_primitive(g, prims, kind, i, light_cam, sub)
             v0, v1, u0, u1 = box
             zb = buf.depth[v0:v1, u0:u1]
             m = t < zb
@@ -429,7 +485,7 @@ def first_hits(prims: CameraPrimitives, points_cam: np.ndarray, light_cam=(0.0, 
 
 
 def colour_table(base_rgb: np.ndarray) -> np.ndarray:
-    """(len(PARTS) * SHADE_LEVELS, 3) uint8: colour of each part at each quantised n.l.
+    """(len(PARTS) * SHADE_LEVELS,) uint32: packed RGB0 colour of each part at each n.l level.
 
     ``base_rgb`` (len(PARTS), 3) are the parts' base colours (shade 1); a pixel gets
     ``base (AMBIENT + DIFFUSE q)`` with q = n.l clipped to [0, 1] and quantised.
@@ -437,7 +493,9 @@ def colour_table(base_rgb: np.ndarray) -> np.ndarray:
     q = np.linspace(0.0, 1.0, SHADE_LEVELS)
     shade = AMBIENT + DIFFUSE * q
     tab = np.asarray(base_rgb, np.float64)[:, None, :] * shade[None, :, None]
-    return np.clip(np.rint(tab), 0, 255).astype(np.uint8).reshape(-1, 3)
+    rgba = np.zeros((tab.shape[0] * SHADE_LEVELS, 4), np.uint8)
+    rgba[:, :3] = np.clip(np.rint(tab), 0, 255).astype(np.uint8).reshape(-1, 3)
+    return rgba.view(np.uint32).reshape(-1)
 
 
 def compose(background: np.ndarray, buf: Buffers, box, table: np.ndarray, *,
@@ -449,9 +507,12 @@ def compose(background: np.ndarray, buf: Buffers, box, table: np.ndarray, *,
     v0, v1, u0, u1 = box
     lab = buf.label[v0:v1, u0:u1]
     q = np.clip(buf.nl[v0:v1, u0:u1], _F(0.0), _F(1.0))
-    idx = lab.astype(np.int32) * SHADE_LEVELS + (q * _F(SHADE_LEVELS - 1) + _F(0.5)).astype(np.int32)
-    col = table[idx]
-    np.copyto(img[v0:v1, u0:u1], col, where=(lab > 0)[..., None])
+    q *= _F(SHADE_LEVELS - 1)
+    q += _F(0.5)
+    idx = q.astype(np.int32)
+    idx += lab.astype(np.int32) * SHADE_LEVELS
+    col = np.take(table, idx).view(np.uint8).reshape(v1 - v0, u1 - u0, 4)[..., :3]
+    cv2.copyTo(np.ascontiguousarray(col), (lab > 0).view(np.uint8), img[v0:v1, u0:u1])
     if reset:
         clear(buf, box)
     return img

@@ -69,7 +69,8 @@ def track_arms(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: Stereo
     """
     k0, k1 = jr.split(key)
     if state is None:
-        state = init_tracker(config, dims, key=k0, dtype=observations.gradients.dtype)
+        dtype = jnp.result_type(observations.gradients.dtype, observations.head.dtype, dims.a.dtype)
+        state = init_tracker(config, dims, key=k0, dtype=dtype)
     t = observations.head.shape[0]
     keys = jr.split(k1, t)
 

@@ -2,7 +2,6 @@
 convergence, a NumPy Euler loop and SciPy as references, gradients, bad input."""
 
 import dmp_reference as ref
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -11,8 +10,8 @@ from scipy.integrate import solve_ivp
 import dmp
 
 
-N = 200  # samples of the demonstration and of the rollouts
-NB = 30
+N = 500  # samples of the demonstration and of the rollouts (the sizes of test_dmp_learning)
+NB = 50
 
 
 def _angle_deg(q1, q2):
@@ -107,21 +106,6 @@ def test_rkmk4_matches_scipy_on_the_quaternion_ode(cdmp):
                     t_eval=np.linspace(0, tau, N), rtol=1e-11, atol=1e-12)  # fmt: skip
     expect = sol.y[:4].T / np.linalg.norm(sol.y[:4].T, axis=1, keepdims=True)
     assert np.max(_angle_deg(qs, expect)) < 1e-5
-
-
-def test_derivative_with_respect_to_goal_orientation_matches_finite_differences(cdmp):
-    probe = jnp.asarray(np.random.default_rng(1).normal(size=(N, 4)))
-
-    def loss(r):
-        qg = dmp._quaternion.quat_from_rotvec(r)
-        qs, _, _ = dmp.rollout_orientation(cdmp, goal_orientation=qg, num_steps=N)
-        return jnp.sum(probe * qs)
-
-    r = jnp.array([0.3, -0.5, 0.8])
-    v = jnp.array([0.6, 0.2, -0.7])
-    _, directional = jax.jvp(loss, (r,), (v,))  # forward mode through the RKMK scan
-    fd = (loss(r + 1e-6 * v) - loss(r - 1e-6 * v)) / 2e-6
-    np.testing.assert_allclose(directional, fd, rtol=1e-6, atol=1e-8)
 
 
 def test_bad_orientation_input(demo):

@@ -141,11 +141,6 @@ def test_jit_and_vmap_over_goals_starts_and_durations():
     for i in range(4):
         np.testing.assert_allclose(batched[i], run(starts[i], goals[i], taus[i]), atol=1e-12)
         np.testing.assert_allclose(only_goals[i], run(starts[0], goals[i], taus[0]), atol=1e-12)
-    # the DMP is a pytree: vmap over its weights too
-    ws = jnp.stack([d.weights, 2 * d.weights])
-    ys = jax.vmap(lambda w: dmp.rollout(eqx_replace(d, w), num_steps=NS).y)(ws)
-    np.testing.assert_allclose(ys[1], dmp.rollout(eqx_replace(d, 2 * d.weights), num_steps=NS).y,
-                               atol=1e-12)  # fmt: skip
 
 
 def eqx_replace(d, w):

@@ -83,7 +83,7 @@ def test_reproduces_the_closed_form_demonstration(demo, learned):
 
 def test_learns_from_non_uniform_sampling(demo):
     rng = np.random.default_rng(2)
-    t = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0, 1, 398) ** 1.5]))  # dense early
+    t = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0, 1, 498) ** 1.5]))  # dense early
     d = dmp.learn_dmp(t, family(t, G))
     tr = dmp.rollout(d, num_steps=500)
     assert _rmse_mm(tr.y, demo[1]) < 0.5
@@ -147,14 +147,14 @@ def test_small_and_sign_changing_displacement_is_sane(demo):
 
 
 def test_zero_displacement_axis_learns_and_scales_without_blowing_up():
-    t = np.linspace(0, 1, 300)
+    t = np.linspace(0, 1, 500)
     g0 = np.array([0.55, 0.25, 0.10])  # z returns to its start: g - y0 = 0 exactly
     y = family(t, g0)
     for variant in dmp.VARIANTS:
-        d = dmp.learn_dmp(t, y, num_basis=30, variant=variant)
+        d = dmp.learn_dmp(t, y, variant=variant)
         assert np.all(np.isfinite(d.weights))
-        np.testing.assert_allclose(dmp.rollout(d, num_steps=300).y, y, atol=2e-4)
-        tr = dmp.rollout(d, goal=g0 + np.array([0.0, 0.0, 0.2]), num_steps=300)
+        np.testing.assert_allclose(dmp.rollout(d, num_steps=500).y, y, atol=1e-4)
+        tr = dmp.rollout(d, goal=g0 + np.array([0.0, 0.0, 0.2]), num_steps=500)
         assert np.all(np.isfinite(tr.y))
         if variant != "original":  # original: eps floor -> factor 1 + 0.2 / 1e-3
             assert np.max(np.abs(tr.y[:, 2] - family(t, g0)[:, 2])) < 0.25

@@ -1,0 +1,192 @@
+"""Arm tracker: Algorithm 1 on hand-computed cases, the edge cue's extremes, filter steps."""
+
+import cv2
+import jax
+import jax.numpy as jnp
+import jax.random as jr
+import numpy as np
+import pytest
+
+import kinematics as kin
+from jaxmocap.cameras import armar_head_rig, camera_center, project
+from jaxmocap.tracker import (
+    ArmObservation,
+    FrameObservation,
+    TrackerConfig,
+    arm_params,
+    arm_step,
+    bilinear_lookup,
+    edge_error,
+    fuse_prioritized,
+    fuse_product,
+    init_arm_state,
+    particle_errors,
+    systematic_resample,
+    track_arms,
+)
+from jaxmocap.tracker._filter import ArmState
+
+
+CFG = TrackerConfig()
+
+
+def test_algorithm1_hand_computed():
+    t_d2 = 0.03**2
+    e_d_prev = jnp.asarray(0.01**2)
+    e_g = jnp.array([0.3, 0.3, 0.3, 0.2])
+    # 10 mm (inside t_d), 40 mm, 31 mm, 200 mm from the measured hand
+    e_d = jnp.array([0.01, 0.04, 0.031, 0.2]) ** 2
+    logpi, eg_used, ed_used = fuse_prioritized(e_g, e_d, e_d_prev, CFG, jnp.asarray(True))
+    # inside: e_d := 0, pi = exp(-10 * 0.3)
+    np.testing.assert_allclose(logpi[0], -3.0, rtol=1e-6)
+    # 40 mm: e_g := 1, e_d := 10 * 0.04^2 / 0.01^2 = 160 -> cut at 50; pi = exp(-(50 + 10))
+    np.testing.assert_allclose(logpi[1], -60.0, rtol=1e-6)
+    np.testing.assert_allclose(ed_used[1], 50.0)
+    # 31 mm: e_d = 10 * 9.61 = 96.1 -> 50
+    np.testing.assert_allclose(logpi[2], -60.0, rtol=1e-6)
+    # with a larger previous error the cut-off is not reached: 10 * 0.031^2 / 0.02^2 = 24.025
+    logpi2, _, ed2 = fuse_prioritized(e_g, e_d, jnp.asarray(0.02**2), CFG, jnp.asarray(True))
+    np.testing.assert_allclose(ed2[2], 10 * 0.031**2 / 0.02**2, rtol=1e-6)
+    np.testing.assert_allclose(logpi2[2], -(10 * 0.031**2 / 0.02**2 + 10.0), rtol=1e-6)
+    assert float(t_d2) == pytest.approx(CFG.t_d**2)
+    # no hand measured: only the edge cue
+    logpi3, _, ed3 = fuse_prioritized(e_g, e_d, e_d_prev, CFG, jnp.asarray(False))
+    np.testing.assert_allclose(logpi3, -10 * e_g, rtol=1e-6)
+    np.testing.assert_allclose(ed3, 0.0)
+    # conventional product fusion keeps both terms everywhere
+    logp, _, _ = fuse_product(e_g, e_d, jnp.asarray(0.02**2), CFG, jnp.asarray(True))
+    np.testing.assert_allclose(logp[0], -(10 * 0.01**2 / 0.02**2 + 3.0), rtol=1e-6)
+
+
+def test_previous_distance_floor():
+    # a perfect previous estimate (0 error) must not divide by zero
+    logpi, _, ed = fuse_prioritized(jnp.array([0.5]), jnp.array([0.05**2]), jnp.asarray(0.0), CFG, jnp.asarray(True))
+    assert np.isfinite(logpi).all() and float(ed[0]) == 50.0
+
+
+def test_bilinear_lookup_matches_opencv_remap():
+    rng = np.random.default_rng(0)
+    img = rng.random((48, 64)).astype(np.float64)
+    uv = rng.uniform(0, [63, 47], size=(200, 2))
+    ours = np.asarray(bilinear_lookup(jnp.asarray(img), jnp.asarray(uv)))
+    ref = cv2.remap(img.astype(np.float32), uv[:, 0].astype(np.float32).reshape(1, -1),
+                    uv[:, 1].astype(np.float32).reshape(1, -1), cv2.INTER_LINEAR)[0]  # fmt: skip
+    np.testing.assert_allclose(ours, ref, atol=1e-3)  # OpenCV interpolates with 5-bit weights
+    # exact at pixel centres and 0 outside
+    np.testing.assert_allclose(bilinear_lookup(jnp.asarray(img), jnp.array([[3.0, 5.0]])), img[5, 3])
+    np.testing.assert_allclose(bilinear_lookup(jnp.asarray(img), jnp.array([[-2.0, 5.0], [10.0, 60.0]])), 0.0)
+
+
+def _pose(head=(0.0, -0.35, 2.0)):
+    la = np.array([0.5, 0.1, -0.6, -1.2])
+    ra = np.array([0.4, 0.2, 0.5, -0.8])
+    return kin.UpperBodyPose(jnp.asarray(head), jnp.zeros(3), jnp.asarray(la), jnp.asarray(ra),
+                             jnp.array([0.01, 0.0, 0.0]), jnp.array([-0.01, 0.01, 0.0]))  # fmt: skip
+
+
+def _model_gradients(rig, dims, pose, n=30, blur=1.2):
+    """Gradient maps with the model's own silhouette lines drawn in (an ideal edge image)."""
+    pts = kin.upper_body_points(dims, pose)
+    out = []
+    for cam in (rig.left, rig.right):
+        img = np.zeros((cam.height, cam.width), np.float32)
+        for arm in (0, 1):
+            s, e, h = pts[1 + 3 * arm], pts[2 + 3 * arm], pts[3 + 3 * arm]
+            c, _ = kin.arm_contour_points(dims, s, e, h, camera_center(cam), n)
+            uv = np.asarray(project(cam, c.reshape(-1, 3)).pixels).reshape(4, n, 2)
+            for line in uv:
+                cv2.polylines(img, [np.round(line * 4).astype(np.int32)], False, 1.0, 2, cv2.LINE_AA, shift=2)
+        img = cv2.GaussianBlur(img, (0, 0), blur)
+        out.append(img / img.max())
+    return jnp.asarray(np.stack(out)), pts
+
+
+def _arm_obs(grads, pts, arm, measured=True):
+    return ArmObservation(grads, pts[0], pts[3 + 3 * arm], jnp.asarray(measured), jnp.eye(3))
+
+
+def test_edge_cue_extremes():
+    rig = armar_head_rig()
+    dims = kin.HumanBodyDimensions.from_height(1.75)
+    pose = _pose()
+    pts = kin.upper_body_points(dims, pose)
+    s, e, h = pts[1], pts[2], pts[3]
+    c, valid = kin.arm_contour_points(dims, s, e, h, camera_center(rig.left), 10)
+    flat = c.reshape(-1, 3)
+    # a perfect gradient image (1 everywhere the contour is): error 0; an empty one: error 1
+    ones = jnp.ones((480, 640))
+    np.testing.assert_allclose(edge_error(ones, rig.left, flat), 0.0, atol=1e-12)
+    np.testing.assert_allclose(edge_error(jnp.zeros((480, 640)), rig.left, flat), 1.0)
+    # and on the model's own rendered edges it is small, far from the truth large
+    grads, _ = _model_gradients(rig, dims, pose)
+    p = jax.tree_util.tree_map(lambda x: x[0], arm_params(dims, CFG))
+    truth = jnp.concatenate([pose.left_arm, pose.left_shoulder_offset])
+    e_g, e_d = particle_errors(CFG, dims, rig, p, _arm_obs(grads, pts, 0), truth)
+    assert float(e_g) < 0.35 and float(e_d) < 1e-20
+    off = truth.at[0].add(0.4)
+    e_g_off, e_d_off = particle_errors(CFG, dims, rig, p, _arm_obs(grads, pts, 0), off)
+    assert float(e_g_off) > float(e_g) + 0.3 and float(e_d_off) > 0.01**2
+
+
+def test_systematic_resampling_statistics():
+    w = jnp.log(jnp.array([0.1, 0.2, 0.3, 0.4]))
+    counts = np.zeros(4)
+    for i in range(200):
+        idx = np.asarray(systematic_resample(jr.key(i), w, 100))
+        counts += np.bincount(idx, minlength=4)
+        # systematic resampling is exact up to one particle per bin
+        assert np.all(np.abs(np.bincount(idx, minlength=4) - np.array([10, 20, 30, 40])) <= 1)
+    np.testing.assert_allclose(counts / counts.sum(), [0.1, 0.2, 0.3, 0.4], atol=0.005)
+
+
+def test_step_with_all_particles_at_truth_keeps_it():
+    rig = armar_head_rig()
+    dims = kin.HumanBodyDimensions.from_height(1.75)
+    pose = _pose()
+    grads, pts = _model_gradients(rig, dims, pose)
+    cfg = TrackerConfig(num_particles=64)
+    p = jax.tree_util.tree_map(lambda x: x[0], arm_params(dims, cfg))
+    truth = jnp.concatenate([pose.left_arm, pose.left_shoulder_offset])
+    st = ArmState(jnp.broadcast_to(truth, (64, 7)), jnp.zeros(64), truth, jnp.asarray(1e-4), jnp.asarray(0.2))
+    new, info = jax.jit(lambda s, k: arm_step(cfg, dims, rig, p, s, _arm_obs(grads, pts, 0), key=k))(st, jr.key(1))
+    assert float(jnp.linalg.norm(info.elbow - pts[2])) < 0.03
+    assert float(jnp.linalg.norm(info.hand - pts[3])) < 0.03
+    assert float(info.edge_error) < 0.4
+
+
+def test_tracking_recovers_angles_on_ideal_edges():
+    rig = armar_head_rig()
+    dims = kin.HumanBodyDimensions.from_height(1.75)
+    frames = []
+    for t in range(12):
+        ph = t / 12 * np.pi
+        pose = _pose()
+        pose = kin.UpperBodyPose(pose.head, pose.base_euler, pose.left_arm.at[0].add(0.3 * np.sin(ph)),
+                                 pose.right_arm.at[3].add(-0.3 * np.sin(ph)), pose.left_shoulder_offset,
+                                 pose.right_shoulder_offset)  # fmt: skip
+        frames.append((pose, *_model_gradients(rig, dims, pose)))
+    grads = jnp.stack([f[1] for f in frames])
+    pts = jnp.stack([f[2] for f in frames])
+    obs = FrameObservation(grads, pts[:, 0], pts[:, jnp.array([3, 6])], jnp.ones((12, 2), bool),
+                           jnp.broadcast_to(jnp.eye(3), (12, 3, 3)))  # fmt: skip
+    cfg = TrackerConfig(num_particles=100)
+    _, info = jax.jit(lambda o, k: track_arms(cfg, dims, rig, o, key=k))(obs, jr.key(0))
+    elbow_err = np.linalg.norm(np.asarray(info.elbow) - np.asarray(pts[:, jnp.array([2, 5])]), axis=-1)
+    hand_err = np.linalg.norm(np.asarray(info.hand) - np.asarray(pts[:, jnp.array([3, 6])]), axis=-1)
+    assert np.median(elbow_err[4:]) < 0.05, elbow_err
+    assert np.median(hand_err[4:]) < 0.03, hand_err
+    assert np.all(np.isfinite(np.asarray(info.estimate)))
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="fusion must be one of"):
+        TrackerConfig(fusion="sum")
+    with pytest.raises(ValueError, match="ik_fraction"):
+        TrackerConfig(ik_fraction=1.5)
+    with pytest.raises(ValueError, match="anneal needs 6"):
+        TrackerConfig(num_runs=6)
+    assert TrackerConfig().num_ik_particles == 90
+    assert TrackerConfig(ik_sampling=False).num_ik_particles == 0
+    p = arm_params(kin.HumanBodyDimensions.from_height(1.7), CFG)
+    st = init_arm_state(CFG, jax.tree_util.tree_map(lambda x: x[0], p), key=jr.key(0))
+    assert st.particles.shape == (150, 7) and np.all(np.asarray(st.particles[:, 3]) <= 0)
