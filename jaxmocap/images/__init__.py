@@ -7,23 +7,29 @@ conversions and filters reproduce OpenCV (``cvtColor``, ``inRange``, ``dilate``,
 tested against it. Every function takes one image; vmap over cameras, frames and sequences.
 """
 
-from ._colour import HUE_RANGE as HUE_RANGE
-from ._colour import ColourModel as ColourModel
-from ._colour import check_rgb_image as check_rgb_image
-from ._colour import colour_mask as colour_mask
-from ._colour import colour_model_from_rgb as colour_model_from_rgb
-from ._colour import default_skin_model as default_skin_model
-from ._colour import hsv_planes as hsv_planes
-from ._colour import learn_colour_model as learn_colour_model
-from ._colour import mask_from_planes as mask_from_planes
-from ._colour import rgb_to_gray as rgb_to_gray
-from ._colour import rgb_to_hsv as rgb_to_hsv
-from ._colour import rgb_to_hsv_numpy as rgb_to_hsv_numpy
-from ._filters import dilate as dilate
-from ._filters import gradient_magnitude as gradient_magnitude
-from ._filters import integral_image as integral_image
-from ._filters import sobel as sobel
-from ._pipeline import ImageFeatures as ImageFeatures
-from ._pipeline import ImagePipeline as ImagePipeline
-from ._pipeline import process_image as process_image
-from ._pipeline import process_stereo as process_stereo
+from ._colour import (
+    HUE_RANGE as HUE_RANGE,
+    ColourModel as ColourModel,
+    check_rgb_image as check_rgb_image,
+    colour_mask as colour_mask,
+    colour_model_from_rgb as colour_model_from_rgb,
+    default_skin_model as default_skin_model,
+    hsv_planes as hsv_planes,
+    learn_colour_model as learn_colour_model,
+    mask_from_planes as mask_from_planes,
+    rgb_to_gray as rgb_to_gray,
+    rgb_to_hsv as rgb_to_hsv,
+    rgb_to_hsv_numpy as rgb_to_hsv_numpy,
+)
+from ._filters import (
+    dilate as dilate,
+    gradient_magnitude as gradient_magnitude,
+    integral_image as integral_image,
+    sobel as sobel,
+)
+from ._pipeline import (
+    ImageFeatures as ImageFeatures,
+    ImagePipeline as ImagePipeline,
+    process_image as process_image,
+    process_stereo as process_stereo,
+)

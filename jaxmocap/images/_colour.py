@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Int, UInt8
 
+
 _HSV_SHIFT = 12
 _V = np.arange(256, dtype=np.float64)
 _SDIV = np.zeros(256, np.int32)

@@ -80,7 +80,7 @@ def make_room(rng: np.random.Generator, *, distance: float, distractors: bool,
               skin_rgb=(224, 172, 140)) -> Room:  # fmt: skip
     """Draw the room's textures and boxes (deterministic for a given ``rng`` state)."""
     ppm = 120.0
-    wall_distance = float(rng.uniform(1.3, 2.0))
+    wall_distance = float(rng.uniform(1.5, 2.5))
     half_w, top = 6.0, 3.6
     wall = np.zeros((int(top * ppm), int(2 * half_w * ppm), 3), np.uint8)
     base = np.asarray(_rand_colour(rng, _WALL_COLOURS, 8), float)
@@ -159,9 +159,9 @@ def make_room(rng: np.random.Generator, *, distance: float, distractors: bool,
     boxes = []
     for _ in range(int(rng.integers(2, 5))):
         side = 1.0 if rng.random() < 0.5 else -1.0
-        x = side * float(rng.uniform(1.0, 2.4))
-        w, dpt, h = float(rng.uniform(0.3, 0.8)), float(rng.uniform(0.3, 0.6)), float(rng.uniform(0.3, 1.1))
-        y1 = -float(rng.uniform(0.5, max(0.6, wall_distance - dpt - 0.05)))
+        x = side * float(rng.uniform(1.1, 2.6))
+        w, dpt, h = float(rng.uniform(0.3, 0.7)), float(rng.uniform(0.3, 0.5)), float(rng.uniform(0.3, 1.0))
+        y1 = -float(rng.uniform(min(0.9, wall_distance - dpt - 0.05), wall_distance - dpt - 0.05))
         col = _rand_colour(rng)
         lab = _rand_colour(rng)
         boxes.append((x - w / 2, x + w / 2, y1 - dpt, y1, h, col, lab))
@@ -194,7 +194,8 @@ def render_room(view: View, room: Room) -> np.ndarray:
     # the wall covers what lies above its bottom edge (the floor line), the floor what lies below
     xs = np.array([-hw, hw])
     ends = np.stack([xs, np.full(2, -room.wall_distance), np.zeros(2)], -1) @ view.R.T + view.t
-    (u0, v0), (u1, v1) = (view.fx * ends[:, 0] / ends[:, 2] + view.cx), (view.fy * ends[:, 1] / ends[:, 2] + view.cy)
+    u0, u1 = view.fx * ends[:, 0] / ends[:, 2] + view.cx
+    v0, v1 = view.fy * ends[:, 1] / ends[:, 2] + view.cy
     uu = np.arange(view.width)
     v_line = v0 + (v1 - v0) * (uu - u0) / (u1 - u0)
     above = np.arange(view.height)[:, None] < v_line[None, :]

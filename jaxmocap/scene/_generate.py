@@ -97,7 +97,7 @@ class SceneConfig(NamedTuple):
     lateral: float | None = None
     """Sideways offset of the rig (m); default uniform in [-0.15, 0.15]."""
     camera_height: float | None = None
-    """Height of the rig above the floor (m); default the shoulder height minus 0.1 m."""
+    """Height of the rig above the floor (m); default the shoulder height minus 0.05 m."""
     camera_pitch_deg: float = 0.0
     """Downward tilt of the rig (degrees)."""
     height: float | None = None
@@ -334,11 +334,13 @@ class Scene:
         return img, lab, dep
 
     def _post(self, img: np.ndarray, cam: int, k: int, rng: np.random.Generator) -> np.ndarray:
-        lut = np.clip(np.rint(np.arange(256)[:, None] * self.gain[k] * self.colour_cast[k][None, :]), 0, 255)
-        img = cv2.LUT(img, lut.astype(np.uint8).reshape(256, 1, 3))
+        gain = np.diag(self.gain[k] * self.colour_cast[k])
+        img = cv2.transform(img, gain)
         img = cv2.multiply(img, self._vignette, scale=1.0 / 255.0)
-        if self.config.blur_sigma > 0:
-            img = cv2.GaussianBlur(img, (0, 0), self.config.blur_sigma)
+        sigma = self.config.blur_sigma
+        if sigma > 0:
+            ksize = 2 * max(1, int(round(2.0 * sigma))) + 1
+            img = cv2.GaussianBlur(img, (ksize, ksize), sigma)
         if self.config.noise_sigma > 0:
             pos, neg, margin = self._noise
             p = int(rng.integers(pos.shape[0]))
@@ -495,7 +497,7 @@ def make_scene(
 
     distance = float(config.distance) if config.distance is not None else float(rng.uniform(1.7, 2.3))
     lateral = float(config.lateral) if config.lateral is not None else float(rng.uniform(-0.15, 0.15))
-    cam_h = float(config.camera_height) if config.camera_height is not None else shape.shoulder_height - 0.1
+    cam_h = float(config.camera_height) if config.camera_height is not None else shape.shoulder_height - 0.05
     rig = _place_rig(config.rig if config.rig is not None else armar_head_rig(), distance, lateral, cam_h,
                      math.radians(config.camera_pitch_deg))  # fmt: skip
     views = (make_view(rig.left), make_view(rig.right))

@@ -27,3 +27,4 @@ from ._tracker import (
     track_arms as track_arms,
     tracker_step as tracker_step,
 )
+from ._postprocess import smooth_arm_trajectory as smooth_arm_trajectory, unreliable_frames as unreliable_frames

@@ -64,15 +64,15 @@ def test_obstacle_on_the_straight_path_is_avoided_and_matches_numpy():
 
 
 def test_joint_limits_keep_the_dof_inside():
-    d = _straight_dmp(2)
-    lim = dmp.JointLimits(jnp.array([-1.0, -1.0]), jnp.array([0.5, 1.0]), margin=0.2, gain=2.0)
-    goal = jnp.array([0.8, 0.3])  # beyond the upper limit of DoF 0
-    free = dmp.rollout(d, jnp.zeros(2), goal, num_steps=NS)
-    held = dmp.rollout(d, jnp.zeros(2), goal, num_steps=NS, couplings=(lim,))
+    d = _straight_dmp()
+    lim = dmp.JointLimits(-jnp.ones(3), jnp.array([0.5, 1.0, 1.0]), margin=0.2, gain=2.0)
+    goal = jnp.array([0.8, 0.3, -0.2])  # beyond the upper limit of DoF 0
+    free = dmp.rollout(d, jnp.zeros(3), goal, num_steps=NS)
+    held = dmp.rollout(d, jnp.zeros(3), goal, num_steps=NS, couplings=(lim,))
     assert np.max(free.y[:, 0]) > 0.79
     assert np.max(held.y[:, 0]) < 0.5
-    np.testing.assert_allclose(held.y[-1, 1], 0.3, atol=1e-3)  # the free DoF is untouched
-    np.testing.assert_array_equal(lim(jnp.array([0.0, 0.0]), jnp.zeros(2)), 0.0)
+    np.testing.assert_allclose(held.y[-1, 1:], goal[1:], atol=1e-3)  # the other DoFs are free
+    np.testing.assert_array_equal(lim(jnp.zeros(3), jnp.zeros(3)), 0.0)
 
 
 def test_coupling_parameters_are_differentiable():

@@ -115,8 +115,9 @@ def test_generalises_the_reach_family_from_27_examples(reach_library):
     t, lib = reach_library
     queries = G + np.random.default_rng(3).uniform(-0.3, 0.3, (40, 3))
     expect = np.stack([family(t, q) for q in queries])
+    roll = jax.vmap(lambda d: dmp.rollout(d, num_steps=N).y)  # one compile for both methods
     for name, fn in (("lwr", dmp.generalize_lwr), ("gpr", dmp.generalize_gpr)):
-        ys = jax.vmap(lambda q, fn=fn: dmp.rollout(fn(lib, q), num_steps=N).y)(jnp.asarray(queries))
+        ys = roll(jax.vmap(lambda q, fn=fn: fn(lib, q))(jnp.asarray(queries)))
         rmse_mm = 1e3 * np.sqrt(np.mean(np.sum((np.asarray(ys) - expect) ** 2, -1)))
         assert rmse_mm < 1.0, name
         gen = fn(lib, queries[0])

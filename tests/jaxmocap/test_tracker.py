@@ -190,3 +190,34 @@ def test_config_validation():
     p = arm_params(kin.HumanBodyDimensions.from_height(1.7), CFG)
     st = init_arm_state(CFG, jax.tree_util.tree_map(lambda x: x[0], p), key=jr.key(0))
     assert st.particles.shape == (150, 7) and np.all(np.asarray(st.particles[:, 3]) <= 0)
+
+
+def test_postprocessing_keeps_positions_and_removes_flips():
+    from jaxmocap.tracker import smooth_arm_trajectory
+
+    dims = kin.HumanBodyDimensions.from_height(1.75)
+    rng = np.random.default_rng(0)
+    t = 40
+    base = np.linspace([0.2, 0.1, 2.9], [0.25, 0.05, 3.1], t)  # axis-angle crossing |v| = pi
+    elbow = np.where(np.arange(t) < 20, -0.8, 0.0)  # straight elbow in the second half
+    th = np.concatenate([base, elbow[:, None]], 1)
+    # the raw filter output flips representation on odd frames and twists at the straight elbow
+    raw = th.copy()
+    n = np.linalg.norm(raw[:, :3], axis=1, keepdims=True)
+    raw[1::2, :3] = raw[1::2, :3] / n[1::2] * (n[1::2] - 2 * np.pi)
+    twist = np.asarray(kin.axis_angle_to_matrix(raw[:, :3])) @ np.asarray(kin.elementary_rotation(1, rng.uniform(-1, 1, t)))
+    raw[20:, :3] = np.asarray(kin.matrix_to_axis_angle(twist[20:]))
+    out = np.asarray(smooth_arm_trajectory(jnp.asarray(raw)))
+    s = jnp.zeros(3)
+    fk = lambda a: np.asarray(jax.vmap(lambda x: jnp.stack(kin.arm_forward_kinematics(s, jnp.eye(3), x, dims.a, dims.b)))(jnp.asarray(a)))
+    np.testing.assert_allclose(fk(out), fk(raw), atol=1e-9)  # elbow and hand unchanged
+    # no 2 pi representation flips: consecutive vectors stay close
+    assert np.abs(np.diff(out[:, :3], axis=0)).max() < 0.5
+    assert np.abs(np.diff(raw[:, :3], axis=0)).max() > 1.0
+    # no twist jumps: consecutive shoulder rotations differ by a small geodesic angle
+    r = np.asarray(kin.axis_angle_to_matrix(out[:, :3]))
+    steps = np.linalg.norm(np.asarray(kin.matrix_to_axis_angle(np.swapaxes(r[:-1], 1, 2) @ r[1:])), axis=1)
+    assert steps.max() < 0.05, steps.max()
+    r_raw = np.asarray(kin.axis_angle_to_matrix(raw[:, :3]))
+    raw_steps = np.linalg.norm(np.asarray(kin.matrix_to_axis_angle(np.swapaxes(r_raw[:-1], 1, 2) @ r_raw[1:])), axis=1)
+    assert raw_steps.max() > 0.5

@@ -1,0 +1,14 @@
+"""Subcommands of the ``jaxmocap`` command line tool other than ``demo``.
+
+Each subcommand lives with its package and registers itself here: ``render``
+(:mod:`jaxmocap.scene`).
+"""
+
+from __future__ import annotations
+
+
+def add_commands(sub) -> None:
+    """Register the subcommands on the ``argparse`` subparsers object of ``jaxmocap``."""
+    from .scene._command import add_render_parser
+
+    add_render_parser(sub)

@@ -1,0 +1,706 @@
+"""3-D hand/head tracking: one particle filter per skin blob, stereo skin-colour likelihood.
+
+The distance cue of paper A (Sec. II-C2, Eq. 3) needs measured 3-D positions of the head and both
+hands, "tracked by a separate hand/head tracking system" working on the skin-colour images
+``I_s,l, I_s,r``. This module is that system. Blobs ``B = 3``: head, left hand, right hand (the
+person's left and right, :data:`BLOB_NAMES`). Each blob ``b`` has a metric radius ``R_b`` and a
+particle filter over its 3-D centre ``X`` in the rig's world frame (the left camera frame for a
+calibrated rig). Per frame, for every blob (vmapped) and particle (vmapped):
+
+1. **Prediction**: ``X <- X + v_b dt + N(0, sigma_b^2 g^2)``, with ``v_b`` the blob's smoothed
+   velocity and ``g = min(1 + growth * lost_b, g_max)`` widening the search while it is lost.
+2. **Likelihood**: in each camera ``c`` the particle projects to ``(u, v)`` with radius
+   ``r = f_x R_b / Z``. With integral images (O(1) per box) the skin fraction ``f_in`` of the
+   square of half-side ``k_in r`` and the fraction ``f_ring`` of the frame between it and the
+   square of half-side ``k_out r`` give the centre-surround score ``q_c = f_in - f_ring``: near 1
+   for an isolated blob of the right size and place, near 0 off the blob, and low inside a larger
+   skin region. ``log w = -s sum_c (1 - clip(q_c, 0, 1))^2 + sum_j log(1 - exp(-|X - X_j|^2 /
+   (2 sigma_bj^2)))``: the second term (exclusion, ``sigma_bj = e (R_b + R_j)``) keeps two blobs
+   from sitting in the same place, which holds left/right identity when hands cross or touch and
+   stops a hidden hand's filter from jumping onto the other hand or the face.
+3. **Estimate and resampling**: weighted mean, then systematic resampling.
+4. **Refinement**: in each image the estimate's projection is moved by ``mean_shift_iterations``
+   mean-shift steps to the centroid of the skin pixels inside a disc of radius ``k_w r`` that are
+   closer (in units of each blob's projected radius) to this blob than to any other, and the two
+   centroids are triangulated. The refined point replaces the estimate (and shifts the particle
+   cloud) when it lies within ``gate`` of it: sub-pixel centroids give the depth precision that
+   box likelihoods cannot (1 px of disparity is ~45 mm of depth at 1.5 m for a 90 mm baseline).
+5. **Measured flag**: ``confidence = min_c clip(q_c, 0, 1)`` at the output position; the blob is
+   measured if the frame is valid, the confidence is at least ``measured_threshold`` and its
+   squares lie inside both images. A hidden or out-of-view hand has no skin there (``q`` near 0),
+   a hand in front of the face is inside a larger skin region (``f_ring`` high, ``q`` low): both
+   are reported as not measured rather than as a confident wrong position.
+6. **Re-initialisation**: a blob lost for ``reacquire_after`` frames is re-seeded at a stereo skin
+   blob candidate (:mod:`._detect`) of the right metric size, away from the other tracked blobs,
+   hands on their own side of the head and within reach of it.
+
+Initialisation (:func:`init`) uses the same candidates: the head is the largest head-sized blob,
+the hands the two largest hand-sized blobs within reach of it, the person's left hand being the
+one on the camera's right (+x) when the person faces the camera.
+"""
+
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
+
+from ..cameras import StereoRig, project, triangulate
+from ..images import ImageFeatures
+from ._boxes import box_count, cell_integral
+from ._detect import BlobCandidates, match_stereo, skin_components
+
+
+BLOB_NAMES = ("head", "left_hand", "right_hand")
+"""Blob order everywhere in this module (the person's left and right)."""
+HEAD, LEFT_HAND, RIGHT_HAND = 0, 1, 2
+NUM_BLOBS = 3
+
+
+def _scalar(x, dtype=None):
+    return jnp.asarray(x, dtype=dtype if dtype is not None else jnp.result_type(float))
+
+
+class BlobParams(eqx.Module):
+    """Configuration of the hand/head tracker (paper A gives no values for it: these are ours).
+
+    Array fields are data (they can be changed or vmapped without recompiling); integer fields
+    marked static set array shapes or loop lengths.
+    """
+
+    rig: StereoRig
+    """The calibrated stereo rig; positions are in its world frame (left camera frame)."""
+    radius: Float[Array, "3"]
+    """Metric blob radii ``R_b`` (m): head, left hand, right hand."""
+    diffusion: Float[Array, "3"]
+    """Per-frame standard deviation of the prediction noise per blob (m)."""
+    lost_growth: Float[Array, ""]
+    """Growth of the noise per lost frame (``g = 1 + growth * lost``)."""
+    max_growth: Float[Array, ""]
+    """Upper bound ``g_max`` of the noise factor."""
+    sharpness: Float[Array, ""]
+    """``s`` of the likelihood ``exp(-s sum_c (1 - q_c)^2)``."""
+    inner_scale: Float[Array, ""]
+    """``k_in``: half-side of the inner square over the projected radius."""
+    outer_scale: Float[Array, ""]
+    """``k_out``: half-side of the outer square over the projected radius."""
+    exclusion: Float[Array, ""]
+    """``e``: exclusion scale, ``sigma_bj = e (R_b + R_j)``."""
+    window_scale: Float[Array, ""]
+    """``k_w``: mean-shift window radius over the projected radius."""
+    gate: Float[Array, ""]
+    """Largest accepted distance between refined point and filter estimate (m)."""
+    measured_threshold: Float[Array, ""]
+    """Smallest confidence reported as measured."""
+    velocity_smoothing: Float[Array, ""]
+    """Weight of the old velocity in the velocity update (0: last displacement only)."""
+    velocity_decay: Float[Array, ""]
+    """Velocity factor per frame while a blob is not measured."""
+    dt: Float[Array, ""]
+    """Frame interval (s)."""
+    depth_range: Float[Array, "2"]
+    """Admissible depth (m) of a blob in front of the cameras."""
+    reach: Float[Array, ""]
+    """Largest distance of a hand from the head when (re)initialising (m)."""
+    size_tolerance: Float[Array, ""]
+    """A candidate fits blob ``b`` if its metric radius is within ``[R_b / t, R_b * t]``."""
+    init_spread: Float[Array, ""]
+    """Standard deviation of the particle cloud around a (re)initialised blob (m)."""
+    reacquire_after: Int[Array, ""]
+    """Frames a blob must be lost before it is re-seeded from the skin blob candidates."""
+    num_particles: int = eqx.field(static=True)
+    """Particles per blob."""
+    cell: int = eqx.field(static=True)
+    """Cell size (pixels) of the likelihood's summed-area tables."""
+    window_samples: int = eqx.field(static=True)
+    """Side of the sample grid of the mean-shift window."""
+    mean_shift_iterations: int = eqx.field(static=True)
+    """Mean-shift steps per image and frame."""
+    detect_cell: int = eqx.field(static=True)
+    """Cell size (pixels) of the connected-component grid of the detector."""
+    max_candidates: int = eqx.field(static=True)
+    """Skin components per image kept by the detector."""
+
+    def __init__(
+        self,
+        rig: StereoRig,
+        *,
+        head_radius: float = 0.077,
+        hand_radius: float = 0.044,
+        diffusion: tuple[float, float, float] = (0.012, 0.02, 0.02),
+        lost_growth: float = 0.5,
+        max_growth: float = 3.0,
+        sharpness: float = 20.0,
+        inner_scale: float = 0.75,
+        outer_scale: float = 1.8,
+        exclusion: float = 0.6,
+        window_scale: float = 1.5,
+        gate: float = 0.08,
+        measured_threshold: float = 0.35,
+        velocity_smoothing: float = 0.5,
+        velocity_decay: float = 0.7,
+        fps: float = 30.0,
+        depth_range: tuple[float, float] = (0.4, 6.0),
+        reach: float = 1.1,
+        size_tolerance: float = 1.8,
+        init_spread: float = 0.01,
+        reacquire_after: int = 3,
+        num_particles: int = 128,
+        cell: int = 2,
+        window_samples: int = 32,
+        mean_shift_iterations: int = 3,
+        detect_cell: int = 4,
+        max_candidates: int = 8,
+    ):
+        if not isinstance(rig, StereoRig):
+            raise ValueError(f"rig must be a jaxmocap.cameras.StereoRig; got {type(rig).__name__}")
+        leaves = jax.tree_util.tree_leaves(rig)
+        if not any(isinstance(x, jax.core.Tracer) for x in leaves):
+            bad = [
+                name
+                for name, cam in (("left", rig.left), ("right", rig.right))
+                for field in ("intrinsics", "distortion", "R_cam_from_world", "t_cam_from_world")
+                if not np.all(np.isfinite(np.asarray(getattr(cam, field))))
+            ]
+            if bad:
+                raise ValueError(
+                    f"stereo rig calibration contains NaN or inf (in the {bad[0]} camera)"
+                )
+        dtype = rig.left.intrinsics.dtype
+        positive = {
+            "head_radius": head_radius, "hand_radius": hand_radius, "max_growth": max_growth,
+            "sharpness": sharpness, "inner_scale": inner_scale, "outer_scale": outer_scale,
+            "exclusion": exclusion, "window_scale": window_scale, "gate": gate, "fps": fps,
+            "reach": reach, "size_tolerance": size_tolerance, "init_spread": init_spread,
+        }  # fmt: skip
+        for name, value in positive.items():
+            if not isinstance(value, jax.core.Tracer):
+                v = float(value)
+                if not (np.isfinite(v) and v > 0):
+                    raise ValueError(f"{name} must be a finite positive number; got {value!r}")
+        if not isinstance(outer_scale, jax.core.Tracer) and not outer_scale > inner_scale:
+            raise ValueError(f"outer_scale ({outer_scale}) must exceed inner_scale ({inner_scale})")
+        if not isinstance(size_tolerance, jax.core.Tracer) and not size_tolerance > 1:
+            raise ValueError(f"size_tolerance must be > 1; got {size_tolerance}")
+        d = np.asarray(diffusion, np.float64)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
+            raise ValueError(f"diffusion must be 3 positive numbers (m); got {diffusion!r}")
+        z = np.asarray(depth_range, np.float64)
+        if z.shape != (2,) or not (0 < z[0] < z[1] < np.inf):
+            raise ValueError(
+                f"depth_range must be (near, far) with 0 < near < far; got {depth_range!r}"
+            )
+        integers = (
+            ("num_particles", num_particles, 2), ("cell", cell, 1),
+            ("window_samples", window_samples, 4),
+            ("mean_shift_iterations", mean_shift_iterations, 0), ("detect_cell", detect_cell, 1),
+            ("max_candidates", max_candidates, 3), ("reacquire_after", reacquire_after, 1),
+        )  # fmt: skip
+        for name, value, lo in integers:
+            if isinstance(value, bool) or int(value) != value or value < lo:
+                raise ValueError(f"{name} must be an integer >= {lo}; got {value!r}")
+        fractions = (
+            ("lost_growth", lost_growth), ("velocity_smoothing", velocity_smoothing),
+            ("velocity_decay", velocity_decay), ("measured_threshold", measured_threshold),
+        )  # fmt: skip
+        for name, value in fractions:
+            if not isinstance(value, jax.core.Tracer):
+                v = float(value)
+                if not (np.isfinite(v) and v >= 0 and (name == "lost_growth" or v <= 1)):
+                    raise ValueError(
+                        f"{name} must be a finite number in the allowed range; got {value!r}"
+                    )
+        self.rig = rig
+        self.radius = jnp.asarray([head_radius, hand_radius, hand_radius], dtype=dtype)
+        self.diffusion = jnp.asarray(d, dtype=dtype)
+        self.lost_growth = _scalar(lost_growth, dtype)
+        self.max_growth = _scalar(max_growth, dtype)
+        self.sharpness = _scalar(sharpness, dtype)
+        self.inner_scale = _scalar(inner_scale, dtype)
+        self.outer_scale = _scalar(outer_scale, dtype)
+        self.exclusion = _scalar(exclusion, dtype)
+        self.window_scale = _scalar(window_scale, dtype)
+        self.gate = _scalar(gate, dtype)
+        self.measured_threshold = _scalar(measured_threshold, dtype)
+        self.velocity_smoothing = _scalar(velocity_smoothing, dtype)
+        self.velocity_decay = _scalar(velocity_decay, dtype)
+        self.dt = _scalar(1.0 / fps, dtype) if not isinstance(fps, jax.core.Tracer) else 1.0 / fps
+        self.depth_range = jnp.asarray(z, dtype=dtype)
+        self.reach = _scalar(reach, dtype)
+        self.size_tolerance = _scalar(size_tolerance, dtype)
+        self.init_spread = _scalar(init_spread, dtype)
+        self.reacquire_after = jnp.asarray(reacquire_after, dtype=jnp.int32)
+        self.num_particles = int(num_particles)
+        self.cell = int(cell)
+        self.window_samples = int(window_samples)
+        self.mean_shift_iterations = int(mean_shift_iterations)
+        self.detect_cell = int(detect_cell)
+        self.max_candidates = int(max_candidates)
+
+    @classmethod
+    def from_body(cls, rig: StereoRig, dims, **kwargs) -> "BlobParams":
+        """Parameters whose blob radii are the body model's (``kinematics.HumanBodyDimensions``:
+        ``head_radius``, ``hand_radius``); other keyword arguments go to the constructor."""
+        return cls(rig, head_radius=float(dims.head_radius), hand_radius=float(dims.hand_radius),
+                   **kwargs)  # fmt: skip
+
+
+class BlobState(NamedTuple):
+    """Filter state (a pytree; the carry of :func:`track_blobs`)."""
+
+    particles: Float[Array, "3 P 3"]
+    """Particle positions per blob (after resampling: equal weights)."""
+    position: Float[Array, "3 3"]
+    """Last output position per blob (m)."""
+    velocity: Float[Array, "3 3"]
+    """Smoothed velocity per blob (m/s)."""
+    lost: Int[Array, " 3"]
+    """Frames since the blob was last measured (0 when measured this frame)."""
+    measured: Bool[Array, " 3"]
+    """Whether the blob was measured in the last frame."""
+
+
+class BlobInfo(NamedTuple):
+    """Per-frame output of the tracker (stacked to ``T ...`` by :func:`track_blobs`)."""
+
+    position: Float[Array, "3 3"]
+    """Head, left hand, right hand centre (m, rig world frame). When ``measured`` is False this
+    is the filter's prediction and must not be used as a measurement."""
+    confidence: Float[Array, " 3"]
+    """``min_c clip(q_c, 0, 1)`` at the position, in [0, 1]."""
+    measured: Bool[Array, " 3"]
+    """Whether the position is a measurement (the distance cue uses only these)."""
+    pixels: Float[Array, "3 2 2"]
+    """Projection of ``position`` into the left and right image ``(u, v)``."""
+
+
+# ----------------------------------------------------------------------------- likelihood
+
+
+def _scores(
+    params: BlobParams, tables: Array, X: Float[Array, "*n 3"], R: Array
+) -> tuple[Array, Array, Array, Array]:
+    """Centre-surround scores ``q_c`` (``*n, 2``), inner fractions, inside-image flags, pixels."""
+    qs, fins, insides, pix = [], [], [], []
+    for c, cam in enumerate((params.rig.left, params.rig.right)):
+        proj = project(cam, X)
+        u, v = proj.pixels[..., 0], proj.pixels[..., 1]
+        z = proj.depth
+        ok = (z > params.depth_range[0]) & (z < params.depth_range[1])
+        r = cam.intrinsics[0] * R / jnp.where(ok, z, params.depth_range[1])
+        r = jnp.clip(r, 1.0, 0.5 * max(cam.width, cam.height))
+        a = params.inner_scale * r
+        b = params.outer_scale * r
+        t = tables[c]
+        n_in = box_count(t, params.cell, u - a, u + a, v - a, v + a)
+        n_out = box_count(t, params.cell, u - b, u + b, v - b, v + b)
+        f_in = n_in / (4.0 * a * a)
+        f_ring = (n_out - n_in) / (4.0 * (b * b - a * a))
+        q = jnp.where(ok, f_in - f_ring, 0.0)
+        inside = (
+            ok
+            & (u - a >= -0.5)
+            & (u + a <= cam.width - 0.5)
+            & (v - a >= -0.5)
+            & (v + a <= cam.height - 0.5)
+        )
+        qs.append(q)
+        fins.append(jnp.where(ok, f_in, 0.0))
+        insides.append(inside)
+        pix.append(proj.pixels)
+    return (jnp.stack(qs, -1), jnp.stack(fins, -1), jnp.stack(insides, -1), jnp.stack(pix, -2))
+
+
+def _exclusion(params: BlobParams, b: Array, X: Array, others: Array, active: Array) -> Array:
+    """``sum_j log(1 - exp(-|X - X_j|^2 / (2 sigma_bj^2)))`` over active blobs ``j != b``."""
+    d2 = jnp.sum((X[..., None, :] - others) ** 2, axis=-1)  # (*n, 3)
+    sig = params.exclusion * (params.radius[b] + params.radius)
+    term = jnp.log(jnp.maximum(1.0 - jnp.exp(-d2 / (2.0 * sig * sig)), 1e-6))
+    use = active & (jnp.arange(NUM_BLOBS) != b)
+    return jnp.sum(jnp.where(use, term, 0.0), axis=-1)
+
+
+def _log_likelihood(params, tables, b, X, others, active):
+    q, _, _, _ = _scores(params, tables, X, params.radius[b])
+    e = 1.0 - jnp.clip(q, 0.0, 1.0)
+    return -params.sharpness * jnp.sum(e * e, axis=-1) + _exclusion(params, b, X, others, active)
+
+
+def systematic_resample(key: PRNGKeyArray, log_weights: Float[Array, " P"], num: int) -> Array:
+    """Indices drawn by systematic resampling (one uniform offset, ``num`` evenly spaced points
+    through the cumulative weights; Kitagawa 1996).
+
+    Args:
+        key: PRNG key.
+        log_weights: unnormalised log weights (``-inf`` allowed, not all).
+        num: number of indices (static).
+
+    Returns:
+        ``int32`` indices into the particles.
+    """
+    lw = log_weights - jnp.max(log_weights)
+    w = jnp.exp(lw)
+    cdf = jnp.cumsum(w) / jnp.sum(w)
+    u = (jax.random.uniform(key, (), dtype=cdf.dtype) + jnp.arange(num, dtype=cdf.dtype)) / num
+    idx = jnp.searchsorted(cdf, u, side="left")
+    return jnp.clip(idx, 0, log_weights.shape[0] - 1).astype(jnp.int32)
+
+
+# ----------------------------------------------------------------------------- refinement
+
+
+def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b):
+    """One mean-shift step: centroid of this blob's skin pixels in a disc around ``centre``."""
+    G = params.window_samples
+    w = params.window_scale * r
+    step = 2.0 * w / G
+    offs = (jnp.arange(G, dtype=centre.dtype) - (G - 1) / 2.0) * step
+    uu = jnp.rint(centre[0] + offs)[None, :]
+    vv = jnp.rint(centre[1] + offs)[:, None]
+    inside = (uu >= 0) & (uu <= cam.width - 1) & (vv >= 0) & (vv <= cam.height - 1)
+    ui = jnp.clip(uu, 0, cam.width - 1).astype(jnp.int32)
+    vi = jnp.clip(vv, 0, cam.height - 1).astype(jnp.int32)
+    skin = mask[vi, ui] & inside
+    d_self = ((uu - centre[0]) ** 2 + (vv - centre[1]) ** 2) / (r * r)
+    in_disc = d_self <= (w / r) ** 2
+    # normalised distance to every blob's projection; a pixel belongs to the nearest blob
+    du = uu[None] - all_centres[:, 0, None, None]
+    dv = vv[None] - all_centres[:, 1, None, None]
+    d_all = (du * du + dv * dv) / (all_r[:, None, None] ** 2)
+    d_all = jnp.where((jnp.arange(NUM_BLOBS) == b)[:, None, None], jnp.inf, d_all)
+    claimed = d_self <= jnp.min(d_all, axis=0)
+    wgt = (skin & in_disc & claimed).astype(centre.dtype)
+    n = jnp.sum(wgt)
+    cu = jnp.sum(wgt * uu) / jnp.maximum(n, 1.0)
+    cv = jnp.sum(wgt * vv) / jnp.maximum(n, 1.0)
+    new = jnp.where(n > 0, jnp.stack([cu, cv]), centre)
+    return new, n * step * step
+
+
+def _refine(params, skin, X_est, b, all_pix, all_r):
+    """Mean-shift the projections of ``X_est`` in both images and triangulate."""
+    outs, areas = [], []
+    for c, cam in enumerate((params.rig.left, params.rig.right)):
+        centre = all_pix[b, c]
+        r = all_r[b, c]
+
+        def body(_, carry, c=c, cam=cam, r=r):
+            cen, _ = carry
+            return _claimed_centroid(params, skin[c], cam, cen, r, all_pix[:, c], all_r[:, c], b)
+
+        cen, area = lax.fori_loop(
+            0, params.mean_shift_iterations, body, (centre, jnp.zeros((), centre.dtype))
+        )
+        if params.mean_shift_iterations == 0:
+            cen, area = _claimed_centroid(params, skin[c], cam, centre, r, all_pix[:, c],
+                                          all_r[:, c], b)  # fmt: skip
+        outs.append(cen)
+        areas.append(area)
+    X_ref = triangulate(params.rig, outs[0], outs[1])
+    expected = jnp.pi * all_r[b] ** 2
+    enough = jnp.all(jnp.stack(areas) > 0.25 * expected)
+    near = jnp.sum((X_ref - X_est) ** 2) < params.gate**2
+    ok = enough & near & jnp.all(jnp.isfinite(X_ref))
+    return jnp.where(ok, X_ref, X_est), ok
+
+
+def _projected_radius(params, X, R):
+    rs = []
+    for cam in (params.rig.left, params.rig.right):
+        z = project(cam, X).depth
+        z = jnp.clip(z, params.depth_range[0], params.depth_range[1])
+        rs.append(jnp.clip(cam.intrinsics[0] * R / z, 1.0, 0.5 * max(cam.width, cam.height)))
+    return jnp.stack(rs, -1)
+
+
+# ----------------------------------------------------------------------------- detection
+
+
+def _tables(params: BlobParams, skin: Bool[Array, "2 H W"]) -> Array:
+    return jax.vmap(lambda m: cell_integral(m, params.cell))(skin)
+
+
+def detect_candidates(params: BlobParams, obs: ImageFeatures) -> BlobCandidates:
+    """Stereo skin blob candidates of a frame (:mod:`jaxmocap.blobs._detect`).
+
+    Args:
+        params: tracker parameters (rig, detector sizes, depth range).
+        obs: features of one stereo frame (``skin`` of shape ``(2, H, W)``).
+
+    Returns:
+        :class:`BlobCandidates` (``K = max_candidates``).
+    """
+    comps = jax.vmap(
+        lambda m: skin_components(m, cell=params.detect_cell, max_components=params.max_candidates)
+    )(obs.skin)
+    left = jax.tree_util.tree_map(lambda x: x[0], comps)
+    right = jax.tree_util.tree_map(lambda x: x[1], comps)
+    return match_stereo(
+        params.rig, left, right, depth_range=(params.depth_range[0], params.depth_range[1])
+    )
+
+
+def _fits(params, cand: BlobCandidates, b: int | Array) -> Array:
+    R = params.radius[b]
+    t = params.size_tolerance
+    return cand.valid & (cand.radius > R / t) & (cand.radius < R * t)
+
+
+def _assign(params: BlobParams, cand: BlobCandidates) -> tuple[Array, Array]:
+    """Initial assignment: (positions (3, 3), found (3,)) from candidates."""
+    fits_head = _fits(params, cand, HEAD)
+    head_i = jnp.argmax(jnp.where(fits_head, cand.area, -1.0))
+    head_ok = fits_head[head_i]
+    head = cand.position[head_i]
+    K = cand.area.shape[0]
+    near = jnp.sum((cand.position - head) ** 2, -1) < params.reach**2
+    fits_hand = _fits(params, cand, LEFT_HAND) & (jnp.arange(K) != head_i) & (near | ~head_ok)
+    # exclude candidates overlapping the head
+    apart = jnp.sqrt(jnp.sum((cand.position - head) ** 2, -1)) > params.radius[0]
+    fits_hand = fits_hand & (apart | ~head_ok)
+    score = jnp.where(fits_hand, cand.area, -1.0)
+    order = jnp.argsort(-score)
+    i1, i2 = order[0], order[1]
+    ok1, ok2 = fits_hand[i1], fits_hand[i2]
+    p1, p2 = cand.position[i1], cand.position[i2]
+    # person's left hand: camera +x when the person faces the camera
+    ref_x = jnp.where(head_ok, head[0], 0.5 * (p1[0] + p2[0]))
+    both = ok1 & ok2
+    first_is_left = jnp.where(both, p1[0] > p2[0], p1[0] > ref_x)
+    left = jnp.where(first_is_left, p1, p2)
+    right = jnp.where(first_is_left, p2, p1)
+    left_ok = jnp.where(first_is_left, ok1, ok2)
+    right_ok = jnp.where(first_is_left, ok2, ok1)
+    # a single hand goes to the side it is on
+    left_ok = jnp.where(both, left_ok, ok1 & first_is_left)
+    right_ok = jnp.where(both, right_ok, ok1 & ~first_is_left)
+    left = jnp.where(both | first_is_left, left, p1)
+    right = jnp.where(both | ~first_is_left, right, p1)
+    pos = jnp.stack([head, left, right])
+    return pos, jnp.stack([head_ok, left_ok, right_ok])
+
+
+def _reacquire_one(params, cand: BlobCandidates, b, positions, active, last):
+    """Best candidate for a lost blob ``b``: right size, apart from the active blobs, hands
+    on their side of the head and within reach; the closest to where ``b`` was last."""
+    fits = _fits(params, cand, b)
+    d2 = jnp.sum((cand.position[:, None, :] - positions[None]) ** 2, -1)  # (K, 3)
+    min_sep = params.radius[b] + params.radius
+    apart = jnp.all((d2 > min_sep**2) | ~active[None] | (jnp.arange(NUM_BLOBS) == b)[None], -1)
+    head = positions[HEAD]
+    head_on = active[HEAD]
+    reach = jnp.sum((cand.position - head) ** 2, -1) < params.reach**2
+    side = jnp.where(b == LEFT_HAND, cand.position[:, 0] > head[0],
+                     cand.position[:, 0] < head[0])  # fmt: skip
+    hand_ok = jnp.where(head_on, reach & side, True)
+    ok = fits & apart & jnp.where(b == HEAD, True, hand_ok)
+    dist = jnp.sum((cand.position - last) ** 2, -1)
+    i = jnp.argmin(jnp.where(ok, dist, jnp.inf))
+    return cand.position[i], ok[i]
+
+
+# ----------------------------------------------------------------------------- init / step
+
+
+def _seed(key, centre, spread, num):
+    return centre + spread * jax.random.normal(key, (num, 3), dtype=centre.dtype)
+
+
+def _check_obs(obs: ImageFeatures) -> None:
+    if not isinstance(obs, ImageFeatures):
+        raise ValueError(f"obs must be jaxmocap.images.ImageFeatures; got {type(obs).__name__}")
+    if obs.skin.ndim != 3 or obs.skin.shape[0] != 2:
+        raise ValueError(
+            f"obs.skin must have shape (2, H, W) (left, right); got {tuple(obs.skin.shape)}"
+        )
+    if obs.valid.shape != (2,):
+        raise ValueError(f"obs.valid must have shape (2,); got {tuple(obs.valid.shape)}")
+
+
+def _check_image_size(params: BlobParams, obs: ImageFeatures) -> None:
+    H, W = obs.skin.shape[-2:]
+    for name, cam in (("left", params.rig.left), ("right", params.rig.right)):
+        if (cam.height, cam.width) != (H, W):
+            raise ValueError(
+                f"skin images are {W}x{H} but the {name} camera is calibrated for "
+                f"{cam.width}x{cam.height}"
+            )
+
+
+def init(params: BlobParams, obs: ImageFeatures, *, key: PRNGKeyArray) -> BlobState:
+    """Initialise the three filters from the skin blobs of one stereo frame.
+
+    Blobs not found are marked lost (``lost = reacquire_after``) so that :func:`step` seeds them
+    as soon as a fitting candidate appears; until then they are reported as not measured.
+
+    Args:
+        params: tracker parameters.
+        obs: features of the first stereo frame (only ``skin`` and ``valid`` are read).
+        key: PRNG key.
+
+    Returns:
+        The initial :class:`BlobState`.
+    """
+    _check_obs(obs)
+    _check_image_size(params, obs)
+    cand = detect_candidates(params, obs)
+    pos, found = _assign(params, cand)
+    frame_ok = jnp.all(obs.valid)
+    found = found & frame_ok
+    default = jnp.array([0.0, 0.0, 2.0], dtype=pos.dtype)
+    pos = jnp.where(found[:, None], pos, default)
+    keys = jax.random.split(key, NUM_BLOBS)
+    parts = jax.vmap(lambda k, c: _seed(k, c, params.init_spread, params.num_particles))(keys, pos)
+    lost = jnp.where(found, 0, params.reacquire_after).astype(jnp.int32)
+    return BlobState(particles=parts, position=pos, velocity=jnp.zeros_like(pos), lost=lost,
+                     measured=jnp.zeros((NUM_BLOBS,), bool))  # fmt: skip
+
+
+def step(
+    params: BlobParams, state: BlobState, obs: ImageFeatures, *, key: PRNGKeyArray
+) -> tuple[BlobState, BlobInfo]:
+    """One frame of the three blob filters (module docstring, steps 1-6).
+
+    Args:
+        params: tracker parameters.
+        state: filter state of the previous frame.
+        obs: features of the current stereo frame (``skin`` ``(2, H, W)``, ``valid`` ``(2,)``).
+        key: PRNG key (the same key gives the same result).
+
+    Returns:
+        ``(new_state, info)`` with :class:`BlobInfo` for this frame.
+    """
+    _check_obs(obs)
+    _check_image_size(params, obs)
+    P = params.num_particles
+    frame_ok = jnp.all(obs.valid)
+    tables = _tables(params, obs.skin)
+    k_noise, k_res, k_seed = jax.random.split(key, 3)
+
+    # 1. prediction
+    growth = jnp.minimum(1.0 + params.lost_growth * state.lost, params.max_growth)
+    sigma = params.diffusion * growth  # (3,)
+    noise = jax.random.normal(k_noise, state.particles.shape, dtype=state.particles.dtype)
+    pred_parts = state.particles + (state.velocity * params.dt)[:, None, :]
+    pred_parts = pred_parts + sigma[:, None, None] * noise
+    predicted = state.position + state.velocity * params.dt
+    active = state.lost < params.reacquire_after
+
+    # 2.-3. likelihood, estimate, resampling (vmapped over blobs, particles inside)
+    def one_blob(b, parts, k):
+        lw = _log_likelihood(params, tables, b, parts, predicted, active)
+        w = jax.nn.softmax(lw)
+        est = jnp.sum(w[:, None] * parts, axis=0)
+        idx = systematic_resample(k, lw, P)
+        return est, parts[idx]
+
+    blob_ids = jnp.arange(NUM_BLOBS)
+    est, new_parts = jax.vmap(one_blob)(blob_ids, pred_parts, jax.random.split(k_res, NUM_BLOBS))
+
+    # 4. refinement with pixel claiming between the blobs
+    est_pix = jnp.stack(
+        [project(cam, est).pixels for cam in (params.rig.left, params.rig.right)], axis=1
+    )  # (3, 2, 2)
+    est_r = jax.vmap(_projected_radius, in_axes=(None, 0, 0))(params, est, params.radius)
+    refined, ref_ok = jax.vmap(lambda X, b: _refine(params, obs.skin, X, b, est_pix, est_r))(
+        est, blob_ids
+    )
+    new_parts = new_parts + (refined - est)[:, None, :]
+
+    # 5. confidence and measured flag at the output position
+    q, _, inside, pix = jax.vmap(lambda X, R: _scores(params, tables, X, R))(refined, params.radius)
+    confidence = jnp.min(jnp.clip(q, 0.0, 1.0), axis=-1)
+    measured = frame_ok & (confidence >= params.measured_threshold) & jnp.all(inside, axis=-1)
+    position = refined
+
+    # velocity and lost counters
+    displacement = (position - state.position) / params.dt
+    v_meas = (
+        params.velocity_smoothing * state.velocity + (1 - params.velocity_smoothing) * displacement
+    )
+    both = measured & state.measured
+    velocity = jnp.where(
+        both[:, None],
+        v_meas,
+        jnp.where(measured[:, None], state.velocity, state.velocity * params.velocity_decay),
+    )
+    lost = jnp.where(measured, 0, state.lost + 1).astype(jnp.int32)
+    # while a blob is not measured its particles are not pulled by the refinement: keep the
+    # prediction as its position so that the search stays centred where it was last seen
+    position = jnp.where(
+        measured[:, None], position, jnp.where(active[:, None], est, state.position)
+    )
+
+    # 6. re-initialisation of blobs lost for long enough
+    need = (lost >= params.reacquire_after) & frame_ok
+
+    def reacquire(_):
+        cand = detect_candidates(params, obs)
+        act = ~need | measured
+        pos_r, ok_r = [], []
+        for b in range(NUM_BLOBS):
+            p, ok = _reacquire_one(params, cand, b, position, act, state.position[b])
+            pos_r.append(p)
+            ok_r.append(ok)
+        return jnp.stack(pos_r), jnp.stack(ok_r) & need
+
+    seed_pos, seeded = lax.cond(
+        jnp.any(need), reacquire, lambda _: (position, jnp.zeros((NUM_BLOBS,), bool)), None
+    )
+    seeds = jax.vmap(lambda k, c: _seed(k, c, params.init_spread, P))(
+        jax.random.split(k_seed, NUM_BLOBS), seed_pos
+    )
+    new_parts = jnp.where(seeded[:, None, None], seeds, new_parts)
+    position = jnp.where(seeded[:, None], seed_pos, position)
+    velocity = jnp.where(seeded[:, None], 0.0, velocity)
+    # a freshly seeded blob is searched from its seed, reported as measured from the next frame
+    lost = jnp.where(seeded, params.reacquire_after - 1, lost).astype(jnp.int32)
+
+    new_state = BlobState(particles=new_parts, position=position, velocity=velocity, lost=lost,
+                          measured=measured)  # fmt: skip
+    info = BlobInfo(position=position, confidence=jnp.where(frame_ok, confidence, 0.0),
+                    measured=measured, pixels=pix)  # fmt: skip
+    return new_state, info
+
+
+def track_blobs(
+    params: BlobParams,
+    features: ImageFeatures,
+    *,
+    key: PRNGKeyArray,
+    state: BlobState | None = None,
+) -> tuple[BlobState, BlobInfo]:
+    """Track head and hands over a sequence with ``lax.scan``.
+
+    Args:
+        params: tracker parameters.
+        features: image features of ``T`` stereo frames (``skin`` ``(T, 2, H, W)``,
+            ``valid`` ``(T, 2)``), e.g. ``jax.vmap(process_stereo, in_axes=(None, 0, 0))``.
+        key: PRNG key; frame ``t`` uses ``fold_in(key, t)``.
+        state: state to continue from (e.g. the last chunk's); None initialises from frame 0.
+
+    Returns:
+        ``(final_state, info)`` where every field of :class:`BlobInfo` has a leading ``T`` axis.
+    """
+    if not isinstance(features, ImageFeatures):
+        raise ValueError(f"features must be ImageFeatures; got {type(features).__name__}")
+    if features.skin.ndim != 4 or features.skin.shape[1] != 2:
+        raise ValueError(
+            f"features.skin must have shape (T, 2, H, W); got {tuple(features.skin.shape)}"
+        )
+    T = features.skin.shape[0]
+    if T < 1:
+        raise ValueError("features hold no frames")
+    if state is None:
+        first = jax.tree_util.tree_map(lambda x: x[0], features)
+        state = init(params, first, key=jax.random.fold_in(key, -1 % (2**31)))
+    frames = jnp.arange(T)
+
+    def body(s, xs):
+        t, obs = xs
+        return step(params, s, obs, key=jax.random.fold_in(key, t))
+
+    return lax.scan(body, state, (frames, features))
