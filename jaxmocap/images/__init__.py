@@ -20,6 +20,7 @@ from ._colour import (
     rgb_to_gray as rgb_to_gray,
     rgb_to_hsv as rgb_to_hsv,
     rgb_to_hsv_numpy as rgb_to_hsv_numpy,
+    skin_model_from_rgb as skin_model_from_rgb,
 )
 from ._filters import (
     dilate as dilate,

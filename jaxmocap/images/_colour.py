@@ -263,6 +263,40 @@ def colour_model_from_rgb(
     return ColourModel(lower=(h_lo, s_lo, v_lo), upper=(h_hi, s_hi, v_hi))
 
 
+def skin_model_from_rgb(
+    rgb: ArrayLike,
+    *,
+    hue_tolerance: int = 5,
+    saturation_tolerance: int = 40,
+    value_tolerance: int = 110,
+) -> ColourModel:
+    """A skin model around a known skin colour (a calibrated subject), tighter in hue than
+    :func:`default_skin_model`.
+
+    The tolerances cover what shading and a global lighting change do to one skin colour: on
+    rendered scenes (``jaxmocap.scene``, 6 seeds, eroded skin labels) the 1st-99th percentiles
+    of the deviation from the base colour were hue -4..+4, saturation -20..+20 and value
+    -107..+31 (shading darkens). Wood and other skin-like materials differ by a few hue units
+    only, so no tolerance removes them; the blob tracker's geometric checks must.
+
+    Args:
+        rgb: the skin colour ``(r, g, b)``.
+        hue_tolerance: +- hue (OpenCV units).
+        saturation_tolerance: +- saturation.
+        value_tolerance: +- value.
+
+    Returns:
+        The model.
+    """
+    return colour_model_from_rgb(
+        rgb,
+        hue_tolerance=hue_tolerance,
+        saturation_tolerance=saturation_tolerance,
+        value_tolerance=value_tolerance,
+        min_saturation=0,
+    )
+
+
 def _region_pixels(image: np.ndarray, region) -> np.ndarray:
     H, W = image.shape[:2]
     r = np.asarray(region)

@@ -37,6 +37,7 @@ import time
 from typing import NamedTuple
 
 import cv2
+import jax
 import numpy as np
 
 import kinematics as kin
@@ -269,6 +270,22 @@ def _vignette(w: int, h: int) -> np.ndarray:
     return np.repeat(v[..., None], 3, axis=-1)
 
 
+_CHUNK = 64
+
+
+def _chunks(x: np.ndarray, size: int = _CHUNK):
+    """Frame chunks of a fixed length (the last padded with its final frame), so that jitted
+    functions compile once whatever the number of frames."""
+    for start in range(0, x.shape[0], size):
+        c = x[start:start + size]
+        if c.shape[0] < size:
+            c = np.concatenate([c, np.repeat(c[-1:], size - c.shape[0], axis=0)])
+        yield c
+
+
+_euler = jax.jit(lambda r: kin.matrix_to_euler(r, kin.BASE_EULER_ORDER))
+
+
 class Scene:
     """A synthetic stereo scene ready to render (made by :func:`make_scene`).
 
@@ -392,7 +409,7 @@ class Scene:
     def base_euler(self) -> np.ndarray:
         """(T, 3) the torso rotation as the tracker's base rotation (intrinsic "yxz"), left camera."""
         r_b = self.views[0].R @ self.poses.torso_rotation @ _TRACKER_AXES
-        return np.asarray(kin.matrix_to_euler(r_b, kin.BASE_EULER_ORDER), np.float64)
+        return np.concatenate([np.asarray(_euler(c), np.float64) for c in _chunks(r_b)])[: self.num_frames]
 
     def hand_visible(self) -> np.ndarray:
         """(T, 2) whether each hand centre is inside both images and unoccluded in both."""
@@ -414,11 +431,15 @@ class Scene:
         """Ground truth of the whole scene (see the module docstring)."""
         pts = self.joints_camera(0)
         dims = kin.HumanBodyDimensions.from_height(self.shape.height)
-        _, fit = fit_upper_body(pts, dims, self.base_euler())
-        arms = np.stack([np.asarray(fit.left_arm), np.asarray(fit.right_arm)], axis=1)
-        offs = np.stack([np.asarray(fit.left_shoulder_offset), np.asarray(fit.right_shoulder_offset)], axis=1)
-        return GroundTruth(self.fps, GT_JOINT_NAMES, pts, arms.astype(np.float64), offs.astype(np.float64),
-                           self.hand_visible())  # fmt: skip
+        euler = self.base_euler()
+        arms, offs = [], []
+        for p, e in zip(_chunks(pts), _chunks(euler)):  # fixed chunk shapes: one compilation
+            _, fit = fit_upper_body(p, dims, e)
+            arms.append(np.stack([np.asarray(fit.left_arm), np.asarray(fit.right_arm)], axis=1))
+            offs.append(np.stack([np.asarray(fit.left_shoulder_offset), np.asarray(fit.right_shoulder_offset)], axis=1))
+        n = self.num_frames
+        return GroundTruth(self.fps, GT_JOINT_NAMES, pts, np.concatenate(arms)[:n].astype(np.float64),
+                           np.concatenate(offs)[:n].astype(np.float64), self.hand_visible())  # fmt: skip
 
     def metadata(self) -> dict:
         """A JSON-able description of the scene (``scene.json`` of a recording)."""

@@ -65,6 +65,11 @@ class TrackerConfig(eqx.Module):
     """Noise scale per annealing run (Deutscher et al. 2000: shrinking search each layer)."""
     ik_noise: float = eqx.field(static=True, default=0.02)
     """Small angle noise (rad) added to IK-sampled particles."""
+    estimate: str = eqx.field(static=True, default="mode")
+    """'mode': weighted mean of the particles near the best one (elbow within mode_radius);
+    'mean': weighted mean of all particles."""
+    mode_radius: float = eqx.field(static=True, default=0.05)
+    """Elbow distance (m) that counts as the same mode for the 'mode' estimate."""
     elbow_min: float = eqx.field(static=True, default=-2.8)
     """Elbow angle limits (theta4 <= 0, fully folded is not human)."""
     elbow_max: float = eqx.field(static=True, default=0.0)
@@ -76,6 +81,8 @@ class TrackerConfig(eqx.Module):
             raise ValueError(f"TrackerConfig.noise must be one of {NOISES}, got {self.noise!r}")
         if self.shoulder not in SHOULDERS:
             raise ValueError(f"TrackerConfig.shoulder must be one of {SHOULDERS}, got {self.shoulder!r}")
+        if self.estimate not in ("mode", "mean"):
+            raise ValueError(f"TrackerConfig.estimate must be 'mode' or 'mean', got {self.estimate!r}")
         if self.num_particles < 2 or self.num_runs < 1:
             raise ValueError("TrackerConfig needs num_particles >= 2 and num_runs >= 1")
         if not 0.0 <= self.ik_fraction <= 1.0:

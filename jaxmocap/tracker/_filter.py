@@ -161,6 +161,23 @@ def _sigma(config: TrackerConfig, dtype) -> Array:
     return jnp.array([config.angle_noise] * 4 + [off] * 3, dtype=dtype)
 
 
+def _mode_mean(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation, particles: Array,
+               log_w: Array) -> Array:  # fmt: skip
+    """Weighted mean of the particles near the best one.
+
+    The arm's posterior is often multimodal (the elbow in front of or behind the shoulder-hand
+    line projects alike); a plain weighted mean then lands between the modes. Averaging only the
+    particles whose elbow lies within ``mode_radius`` of the best particle's keeps one mode.
+    """
+    if config.estimate == "mean":
+        return jnp.sum(jax.nn.softmax(log_w)[:, None] * particles, axis=0)
+    elbows = jax.vmap(lambda s: arm_points(dims, p, obs, s)[1])(particles)
+    best = jnp.argmax(log_w)
+    near = jnp.sum((elbows - elbows[best]) ** 2, axis=-1) < config.mode_radius**2
+    w = jax.nn.softmax(jnp.where(near, log_w, -jnp.inf))
+    return jnp.sum(w[:, None] * particles, axis=0)
+
+
 def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: ArmState,
              obs: ArmObservation, *, key: PRNGKeyArray) -> tuple[ArmState, ArmInfo]:  # fmt: skip
     """One frame of one arm's annealed particle filter."""
@@ -196,7 +213,7 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
 
         (particles, log_w), _ = jax.lax.scan(body, (particles, log_w), (keys[1:], anneal[1:]))
     w = jax.nn.softmax(log_w)
-    estimate = _clamp(config, p, jnp.sum(w[:, None] * particles, axis=0))
+    estimate = _clamp(config, p, _mode_mean(config, dims, p, obs, particles, log_w))
     e_g_est, e_d_est = particle_errors(config, dims, rig, p, obs, estimate)
     e_d_est = jnp.where(obs.hand_measured, e_d_est, state.e_d_prev)
     shoulder, elbow, hand = arm_points(dims, p, obs, estimate)

@@ -231,6 +231,22 @@ def test_undistort_gradient_matches_finite_differences():
     J_fd = np.stack([(g(uv_np + h * e) - g(uv_np - h * e)) / (2 * h) for e in np.eye(2)], -1)
     np.testing.assert_allclose(np.asarray(J), J_fd, rtol=0, atol=1e-7)
 
+    # derivative w.r.t. the distortion coefficients (forward and reverse) vs central differences
+    def und(dist):
+        return jc.undistort_points(eqx.tree_at(lambda c: c.distortion, cam, dist), uv)
+
+    Jk_f = np.asarray(jax.jit(jax.jacfwd(und))(cam.distortion))
+    Jk_r = np.asarray(jax.jit(jax.jacrev(und))(cam.distortion))
+    und_j = jax.jit(und)
+    hk = 1e-7
+    Jk_fd = np.stack(
+        [(np.asarray(und_j(cam.distortion + hk * e)) - np.asarray(und_j(cam.distortion - hk * e)))
+         / (2 * hk) for e in np.eye(8)], -1,
+    )
+    scale = np.abs(Jk_fd).max()
+    np.testing.assert_allclose(Jk_f, Jk_r, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(Jk_f, Jk_fd, rtol=0, atol=1e-6 * scale)
+
 
 def test_backproject_and_unproject():
     rng = np.random.default_rng(70)
