@@ -2,7 +2,7 @@
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
-from . import io as io
+from . import cameras as cameras, io as io
 
 
 try:

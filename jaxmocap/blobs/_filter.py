@@ -91,6 +91,8 @@ class BlobParams(eqx.Module):
     """``e``: exclusion scale, ``sigma_bj = e (R_b + R_j)``."""
     window_scale: Float[Array, ""]
     """``k_w``: mean-shift window radius over the projected radius."""
+    head_cut: Float[Array, ""]
+    """The head's mean-shift window ends this many projected radii below its centre."""
     gate: Float[Array, ""]
     """Largest accepted distance between refined point and filter estimate (m)."""
     measured_threshold: Float[Array, ""]
@@ -138,6 +140,7 @@ class BlobParams(eqx.Module):
         outer_scale: float = 1.8,
         exclusion: float = 0.6,
         window_scale: float = 1.5,
+        head_cut: float = 1.0,
         gate: float = 0.08,
         measured_threshold: float = 0.35,
         velocity_smoothing: float = 0.5,
@@ -150,7 +153,7 @@ class BlobParams(eqx.Module):
         reacquire_after: int = 3,
         num_particles: int = 128,
         cell: int = 2,
-        window_samples: int = 32,
+        window_samples: int = 64,
         mean_shift_iterations: int = 3,
         detect_cell: int = 4,
         max_candidates: int = 8,
@@ -174,6 +177,7 @@ class BlobParams(eqx.Module):
             "head_radius": head_radius, "hand_radius": hand_radius, "max_growth": max_growth,
             "sharpness": sharpness, "inner_scale": inner_scale, "outer_scale": outer_scale,
             "exclusion": exclusion, "window_scale": window_scale, "gate": gate, "fps": fps,
+            "head_cut": head_cut,
             "reach": reach, "size_tolerance": size_tolerance, "init_spread": init_spread,
         }  # fmt: skip
         for name, value in positive.items():
@@ -223,6 +227,7 @@ class BlobParams(eqx.Module):
         self.outer_scale = _scalar(outer_scale, dtype)
         self.exclusion = _scalar(exclusion, dtype)
         self.window_scale = _scalar(window_scale, dtype)
+        self.head_cut = _scalar(head_cut, dtype)
         self.gate = _scalar(gate, dtype)
         self.measured_threshold = _scalar(measured_threshold, dtype)
         self.velocity_smoothing = _scalar(velocity_smoothing, dtype)
@@ -353,19 +358,28 @@ def systematic_resample(key: PRNGKeyArray, log_weights: Float[Array, " P"], num:
 
 
 def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b):
-    """One mean-shift step: centroid of this blob's skin pixels in a disc around ``centre``."""
+    """One mean-shift step: centroid of this blob's skin pixels in a disc around ``centre``.
+
+    The disc (radius ``k_w r``) is sampled on the pixel lattice with an integer stride (1 unless
+    the disc is wider than ``window_samples`` pixels), so every sample is a pixel centre and the
+    centroid has no rounding bias. For the head, pixels more than ``head_cut * r`` below the
+    centre are left out (the neck continues the face downwards).
+    """
     G = params.window_samples
     w = params.window_scale * r
-    step = 2.0 * w / G
-    offs = (jnp.arange(G, dtype=centre.dtype) - (G - 1) / 2.0) * step
-    uu = jnp.rint(centre[0] + offs)[None, :]
-    vv = jnp.rint(centre[1] + offs)[:, None]
+    stride = jnp.maximum(jnp.ceil(2.0 * w / G), 1.0)
+    offs = (jnp.arange(G, dtype=centre.dtype) - G // 2) * stride
+    base = jnp.rint(centre)
+    uu = (base[0] + offs)[None, :]
+    vv = (base[1] + offs)[:, None]
     inside = (uu >= 0) & (uu <= cam.width - 1) & (vv >= 0) & (vv <= cam.height - 1)
     ui = jnp.clip(uu, 0, cam.width - 1).astype(jnp.int32)
     vi = jnp.clip(vv, 0, cam.height - 1).astype(jnp.int32)
     skin = mask[vi, ui] & inside
     d_self = ((uu - centre[0]) ** 2 + (vv - centre[1]) ** 2) / (r * r)
     in_disc = d_self <= (w / r) ** 2
+    cut = jnp.where(b == HEAD, params.head_cut, jnp.inf)
+    in_disc = in_disc & (vv <= centre[1] + cut * r)
     # normalised distance to every blob's projection; a pixel belongs to the nearest blob
     du = uu[None] - all_centres[:, 0, None, None]
     dv = vv[None] - all_centres[:, 1, None, None]
@@ -377,7 +391,7 @@ def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b):
     cu = jnp.sum(wgt * uu) / jnp.maximum(n, 1.0)
     cv = jnp.sum(wgt * vv) / jnp.maximum(n, 1.0)
     new = jnp.where(n > 0, jnp.stack([cu, cv]), centre)
-    return new, n * step * step
+    return new, n * stride * stride
 
 
 def _refine(params, skin, X_est, b, all_pix, all_r):

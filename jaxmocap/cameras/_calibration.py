@@ -170,8 +170,14 @@ def read_stereo_calibration(path: str | os.PathLike, *, t_scale: float = 1.0) ->
     return StereoRig.from_extrinsics(K1, D1, K2, D2, R, T, width=width, height=height)
 
 
+def _distortion_row(d) -> np.ndarray:
+    d = np.asarray(d, dtype=np.float64).reshape(1, -1)
+    return np.zeros((1, 5)) if d.size == 0 else d
+
+
 def write_stereo_calibration(
-    path: str | os.PathLike, rig: StereoRig, *, overwrite: bool = False
+    path: str | os.PathLike, rig: StereoRig, *, overwrite: bool = False,
+    extra: dict[str, float | int | str] | None = None,
 ) -> pathlib.Path:
     """Write a rig as an OpenCV FileStorage stereo calibration (readable by ``cv2.FileStorage``).
 
@@ -184,6 +190,8 @@ def write_stereo_calibration(
         path: destination, ending in ``.yaml`` or ``.yml`` (``.xml``/``.json`` also work).
         rig: the rig; both cameras must share the image size.
         overwrite: replace an existing file. Without it an existing file is never touched.
+        extra: further scalar fields to store (e.g. ``{"fps": 30.0}`` for a recording); names
+            must not clash with the calibration fields.
 
     Returns:
         The path written.
@@ -207,12 +215,19 @@ def write_stereo_calibration(
             f"both cameras must share one image size to be written to {path}; got "
             f"{rig.left.image_size} and {rig.right.image_size}"
         )
+    extra = dict(extra or {})
+    for key, value in extra.items():
+        if key in CALIBRATION_FIELDS or not key.isidentifier():
+            raise ValueError(f"{path}: extra field name {key!r} is reserved or not a valid name")
+        if not isinstance(value, (int, float, str)) or (isinstance(value, float) and not np.isfinite(value)):
+            raise ValueError(f"{path}: extra field {key!r} must be a finite number or a string, got {value!r}")
     R, T = stereo_extrinsics(rig)
     fields = {
         "K1": np.asarray(rig.left.K, dtype=np.float64),
-        "D1": np.asarray(rig.left.distortion, dtype=np.float64).reshape(1, -1),
+        # an empty matrix is not readable back through FileStorage: no distortion is 5 zeros
+        "D1": _distortion_row(rig.left.distortion),
         "K2": np.asarray(rig.right.K, dtype=np.float64),
-        "D2": np.asarray(rig.right.distortion, dtype=np.float64).reshape(1, -1),
+        "D2": _distortion_row(rig.right.distortion),
         "R": np.asarray(R, dtype=np.float64),
         "T": np.asarray(T, dtype=np.float64).reshape(3, 1),
     }
@@ -229,6 +244,8 @@ def write_stereo_calibration(
         fs.write("image_height", int(rig.left.height))
         for name in ("K1", "D1", "K2", "D2", "R", "T"):
             fs.write(name, fields[name])
+        for key, value in extra.items():
+            fs.write(key, value)
     finally:
         fs.release()
     try:

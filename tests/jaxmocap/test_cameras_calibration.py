@@ -207,3 +207,22 @@ def test_unreadable_file(tmp_path, content):
     path.write_text(content)
     with pytest.raises(ValueError, match=r"broken\.yaml: not a readable OpenCV FileStorage file"):
         jc.read_stereo_calibration(path)
+
+
+def test_rig_without_distortion_round_trips(tmp_path):
+    """A rig with no distortion coefficients writes D as 5 zeros (OpenCV cannot read an empty
+    matrix back) and reads back with identical projections."""
+    import jax.numpy as jnp
+
+    from jaxmocap.cameras import armar_head_rig, project, read_stereo_calibration, write_stereo_calibration
+
+    rig = armar_head_rig()
+    write_stereo_calibration(tmp_path / "c.yaml", rig, extra={"fps": 30.0})
+    back = read_stereo_calibration(tmp_path / "c.yaml")
+    pts = jnp.array([[0.1, -0.2, 2.0], [0.5, 0.3, 1.5]])
+    np.testing.assert_allclose(project(back.right, pts).pixels, project(rig.right, pts).pixels, atol=1e-9)
+    fs = cv2.FileStorage(str(tmp_path / "c.yaml"), cv2.FILE_STORAGE_READ)
+    assert fs.getNode("fps").real() == 30.0
+    fs.release()
+    with pytest.raises(ValueError, match="reserved"):
+        write_stereo_calibration(tmp_path / "d.yaml", rig, extra={"K1": 1.0})
