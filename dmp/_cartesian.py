@@ -278,12 +278,17 @@ def rollout_orientation(
     w0 = jnp.zeros(3, dtype) if start_angular_velocity is None else check_vector(
         start_angular_velocity, 3, "start_angular_velocity").astype(dtype)  # fmt: skip
     dt = tau / (num_steps - 1) if dt is None else jnp.asarray(dt, dtype)
-    u_new = orientation_error(qg, q0)
-    scaling = goal_scaling(_orientation_dmp(cdmp), jnp.zeros_like(u_new), u_new)
+    scaling = _orientation_scaling_jit(cdmp, q0, qg)
     config = (p.alpha_z, p.beta_z, p.alpha_x, p.overlap)
     return _rollout_orientation_jit(
         cdmp.rotation_weights, scaling, q0, qg, tau, w0, dt, num_steps, integrator, config
     )
+
+
+@eqx.filter_jit
+def _orientation_scaling_jit(cdmp, q0, qg):
+    u_new = orientation_error(qg, q0)
+    return goal_scaling(_orientation_dmp(cdmp), jnp.zeros_like(u_new), u_new)
 
 
 @eqx.filter_jit

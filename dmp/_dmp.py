@@ -240,6 +240,9 @@ def goal_scaling(
     return GoalScaling(ones, du, direction, no)
 
 
+_goal_scaling_jit = eqx.filter_jit(goal_scaling)
+
+
 def goal_scaling_matrix(
     dmp: DMP, start: Float[ArrayLike, " D"], goal: Float[ArrayLike, " D"]
 ) -> Float[Array, "D D"]:
@@ -543,7 +546,7 @@ def rollout(
     start, goal, tau, yd0 = _resolve(dmp, start, goal, tau, start_velocity)
     dtype = dmp.weights.dtype
     dt = tau / (num_steps - 1) if dt is None else jnp.asarray(dt, dtype)
-    scaling = goal_scaling(dmp, start, goal)
+    scaling = _goal_scaling_jit(dmp, start, goal)
     config = (dmp.alpha_z, dmp.beta_z, dmp.alpha_x, dmp.overlap)
     return _rollout_jit(
         dmp.weights, scaling, start, goal, tau, yd0, dt, tuple(couplings), num_steps,

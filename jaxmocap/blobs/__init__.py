@@ -10,10 +10,12 @@ calibrated rig, OpenCV axes). The filters read the skin masks of :mod:`jaxmocap.
 
 from ._boxes import box_count as box_count, cell_integral as cell_integral
 from ._detect import (
+    DEFAULT_SCALES as DEFAULT_SCALES,
     BlobCandidates as BlobCandidates,
-    SkinComponents as SkinComponents,
+    SkinPeaks as SkinPeaks,
     match_stereo as match_stereo,
-    skin_components as skin_components,
+    mean_shift_centre as mean_shift_centre,
+    skin_peaks as skin_peaks,
 )
 from ._filter import (
     BLOB_NAMES as BLOB_NAMES,

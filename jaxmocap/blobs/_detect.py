@@ -1,142 +1,209 @@
 """Skin blob detection for automatic (re-)initialisation, in JAX.
 
-1. Connected components of the skin mask on a coarse grid of ``cell`` x ``cell`` cells (a cell is
-   on when at least half its pixels are skin): every on-cell starts with its own index as label;
-   each iteration takes the minimum label of its 8-neighbourhood among on-cells and then jumps
-   pointers (``label <- label[label]``), which merges a blob of diameter ``d`` cells in about
-   ``log2(d)`` to ``d`` iterations. A fixed number of iterations keeps shapes static; a blob that
-   has not merged yet stays split into parts (still usable as candidates).
-2. Per component: area (skin pixels, from the cell fractions) and centroid (cell centres weighted
-   by skin fraction); the ``K`` largest are kept.
-3. Stereo matching: every left/right pair is triangulated (:func:`jaxmocap.cameras.triangulate`);
-   a pair is admissible if both reprojection errors are small, the point lies in the depth range
-   in front of both cameras and the areas agree; pairs are picked greedily by cost
-   (reprojection error plus a size-mismatch term), each component used once.
+1. **Blob peaks per image**: the skin mask is summed over ``cell`` x ``cell`` cells into a
+   summed-area table; at every cell corner and for each half-side ``s`` (in cells) of
+   ``scales`` the centre-surround score ``q = f_in - f_ring`` is evaluated (skin fraction of the
+   square of half-side ``s`` minus that of the frame out to ``s * k_out / k_in``; the same score
+   as the tracker's likelihood). ``q`` is high only for a compact skin region of about the
+   square's size: it stays low inside large regions (a wooden door) and along thin or elongated
+   ones (a skin-coloured stripe touching a hand, the neck below the face). The maximum over
+   scales gives a score map and a radius map ``r = s * cell / k_in``; local maxima (3 x 3) above
+   ``min_score`` are the peaks, the ``K`` best are kept and their centres moved to the centroid
+   of the skin inside a disc of radius ``1.5 r`` (two mean-shift steps on the full mask).
+2. **Stereo matching**: every left/right pair of peaks is triangulated
+   (:func:`jaxmocap.cameras.triangulate`); a pair is admissible if both reprojection errors are
+   small, the point lies in the depth range in front of both cameras and the radii agree; pairs
+   are picked greedily by cost (reprojection error plus size mismatch), each peak used once.
 
-The 3-D candidates carry a metric radius ``sqrt(area / pi) * depth / f``, which tells a head from
-a hand without knowing where they are.
+The 3-D candidates carry a metric radius ``r * depth / f``, which tells a head from a hand without
+knowing where they are.
 """
 
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float
 
 from ..cameras import StereoRig, project, stereo_reprojection_residuals, triangulate
+from ._boxes import cell_integral
 
 
-class SkinComponents(NamedTuple):
-    """The largest skin components of one image (sorted by area, largest first)."""
+DEFAULT_SCALES = (1, 2, 3, 4, 5, 6, 8)
+"""Half-sides (in cells) of the detector's inner squares."""
+
+
+class SkinPeaks(NamedTuple):
+    """The best blob peaks of one image (sorted by score, best first)."""
 
     centre: Float[Array, "K 2"]
-    """Centroid ``(u, v)`` in pixels."""
-    area: Float[Array, " K"]
-    """Skin pixels in the component."""
+    """Centre ``(u, v)`` in pixels (after mean shift)."""
+    radius: Float[Array, " K"]
+    """Radius in pixels of the best-scoring scale."""
+    score: Float[Array, " K"]
+    """Centre-surround score ``q`` in [-1, 1]."""
     valid: Bool[Array, " K"]
-    """False for padding entries (fewer than K components, or below the minimum area)."""
+    """False for padding entries (fewer than K peaks above ``min_score``)."""
 
 
 class BlobCandidates(NamedTuple):
-    """Stereo-matched skin components: 3-D skin blob candidates."""
+    """Stereo-matched skin peaks: 3-D skin blob candidates."""
 
     position: Float[Array, "K 3"]
-    """Triangulated centroid in the rig's world frame (metres)."""
+    """Triangulated centre in the rig's world frame (metres)."""
     radius: Float[Array, " K"]
-    """Metric radius ``sqrt(area / pi) * depth / fx`` (metres)."""
-    area: Float[Array, " K"]
-    """Mean area of the two image components (pixels)."""
+    """Metric radius (metres)."""
+    score: Float[Array, " K"]
+    """Smaller of the two image scores."""
     centres: Float[Array, "K 2 2"]
-    """The matched image centroids (left, right)."""
+    """The matched image centres (left, right)."""
     valid: Bool[Array, " K"]
     """False for unused entries."""
 
 
-def _neighbourhood_min(lab: Array, big: int) -> Array:
-    Hc, Wc = lab.shape
-    p = jnp.pad(lab, 1, constant_values=big)
-    out = lab
+def _window_sums(table: Array, half: int) -> Array:
+    """Sum of the square of half-side ``half`` cells around every cell corner."""
+    n_y, n_x = table.shape[0] - 1, table.shape[1] - 1
+    t = jnp.pad(table, half, mode="edge")
+    a = t[2 * half : 2 * half + n_y + 1, 2 * half : 2 * half + n_x + 1]
+    b = t[0 : n_y + 1, 2 * half : 2 * half + n_x + 1]
+    c = t[2 * half : 2 * half + n_y + 1, 0 : n_x + 1]
+    d = t[0 : n_y + 1, 0 : n_x + 1]
+    return (a - b - c + d).astype(jnp.float32)
+
+
+def _local_max(x: Array) -> Array:
+    p = jnp.pad(x, 1, constant_values=-jnp.inf)
+    n_y, n_x = x.shape
+    m = x
     for dy in range(3):
         for dx in range(3):
-            out = jnp.minimum(out, p[dy : dy + Hc, dx : dx + Wc])
-    return out
+            if (dy, dx) != (1, 1):
+                m = jnp.maximum(m, p[dy : dy + n_y, dx : dx + n_x])
+    return x >= m
 
 
-def skin_components(
+def mean_shift_centre(
+    mask: Bool[Array, "H W"], centre: Float[Array, "2"], radius: Float[Array, ""], *,
+    samples: int = 48, iterations: int = 2,
+) -> Float[Array, "2"]:  # fmt: skip
+    """Move ``centre`` to the centroid of the skin pixels in the disc of radius ``1.5 radius``.
+
+    The disc is sampled on the pixel lattice with an integer stride (``samples`` per side), so
+    every sample is a pixel centre.
+
+    Args:
+        mask: skin mask.
+        centre: start ``(u, v)``.
+        radius: blob radius in pixels.
+        samples: lattice samples per side (static).
+        iterations: mean-shift steps (static).
+
+    Returns:
+        The new centre (the start where the disc holds no skin).
+    """
+    H, W = mask.shape
+    w = 1.5 * radius
+    stride = jnp.maximum(jnp.ceil(2.0 * w / samples), 1.0)
+    offs = (jnp.arange(samples, dtype=centre.dtype) - samples // 2) * stride
+
+    def body(_, c):
+        base = jnp.rint(c)
+        uu = (base[0] + offs)[None, :]
+        vv = (base[1] + offs)[:, None]
+        inside = (uu >= 0) & (uu <= W - 1) & (vv >= 0) & (vv <= H - 1)
+        ui = jnp.clip(uu, 0, W - 1).astype(jnp.int32)
+        vi = jnp.clip(vv, 0, H - 1).astype(jnp.int32)
+        wgt = (mask[vi, ui] & inside & ((uu - c[0]) ** 2 + (vv - c[1]) ** 2 <= w * w)).astype(
+            c.dtype
+        )
+        n = jnp.sum(wgt)
+        new = jnp.stack([jnp.sum(wgt * uu), jnp.sum(wgt * vv)]) / jnp.maximum(n, 1.0)
+        return jnp.where(n > 0, new, c)
+
+    return lax.fori_loop(0, iterations, body, centre)
+
+
+def skin_peaks(
     mask: Bool[ArrayLike, "H W"],
     *,
     cell: int = 4,
-    max_components: int = 8,
-    iterations: int = 24,
-    min_area: float = 30.0,
-) -> SkinComponents:
-    """The ``max_components`` largest connected skin regions of a mask (module docstring).
+    scales: tuple[int, ...] = DEFAULT_SCALES,
+    inner_scale: float = 0.75,
+    outer_scale: float = 1.8,
+    max_peaks: int = 8,
+    min_score: float = 0.35,
+) -> SkinPeaks:
+    """The ``max_peaks`` best compact skin blobs of a mask (module docstring, step 1).
 
     Args:
         mask: skin mask of one image.
-        cell: coarse-grid cell size in pixels (static).
-        max_components: K, the number of components returned (static).
-        iterations: label-propagation iterations (static).
-        min_area: components smaller than this (pixels) are marked invalid.
+        cell: cell size in pixels (static).
+        scales: inner half-sides in cells (static).
+        inner_scale: ``k_in``, inner half-side over blob radius.
+        outer_scale: ``k_out``, outer half-side over blob radius (> ``k_in``).
+        max_peaks: K (static).
+        min_score: smallest score of a valid peak.
 
     Returns:
-        :class:`SkinComponents`.
+        :class:`SkinPeaks`.
     """
     m = jnp.asarray(mask)
     if m.ndim != 2:
         raise ValueError(f"mask must have shape (H, W); got {m.shape}")
-    H, W = m.shape
-    Hc, Wc = -(-H // cell), -(-W // cell)
-    x = jnp.pad(m.astype(jnp.float32), ((0, Hc * cell - H), (0, Wc * cell - W)))
-    frac = x.reshape(Hc, cell, Wc, cell).mean(axis=(1, 3))
-    on = frac >= 0.5
-    n = Hc * Wc
-    lab0 = jnp.where(on, jnp.arange(n, dtype=jnp.int32).reshape(Hc, Wc), n)
-
-    def body(_, lab):
-        lab = jnp.where(on, _neighbourhood_min(lab, n), n)
-        flat = jnp.concatenate([lab.reshape(-1), jnp.array([n], jnp.int32)])
-        lab = jnp.where(on, flat[lab], n)
-        return jnp.where(on, flat[lab], n)
-
-    lab = lax.fori_loop(0, iterations, body, lab0).reshape(-1)
-    weight = jnp.where(on, frac, 0.0).reshape(-1) * float(cell * cell)
-    uc = (jnp.arange(Wc, dtype=jnp.float32) * cell + (cell - 1) / 2.0)[None, :]
-    vc = (jnp.arange(Hc, dtype=jnp.float32) * cell + (cell - 1) / 2.0)[:, None]
-    su = (weight.reshape(Hc, Wc) * uc).reshape(-1)
-    sv = (weight.reshape(Hc, Wc) * vc).reshape(-1)
-    area = jax.ops.segment_sum(weight, lab, num_segments=n + 1)[:n]
-    sum_u = jax.ops.segment_sum(su, lab, num_segments=n + 1)[:n]
-    sum_v = jax.ops.segment_sum(sv, lab, num_segments=n + 1)[:n]
-    top_area, idx = lax.top_k(area, max_components)
-    denom = jnp.maximum(top_area, 1e-6)
-    centre = jnp.stack([sum_u[idx] / denom, sum_v[idx] / denom], axis=-1)
-    return SkinComponents(centre=centre, area=top_area, valid=top_area >= min_area)
+    if not scales or any(int(s) != s or s < 1 for s in scales):
+        raise ValueError(f"scales must be positive integers (cells); got {scales!r}")
+    if not outer_scale > inner_scale > 0:
+        raise ValueError(f"need outer_scale > inner_scale > 0; got {outer_scale}, {inner_scale}")
+    table = cell_integral(m, cell)
+    best_q, best_r = None, None
+    for s in scales:
+        o = max(int(round(s * outer_scale / inner_scale)), s + 1)
+        n_in = _window_sums(table, s)
+        n_out = _window_sums(table, o)
+        a2 = float((2 * s * cell) ** 2)
+        b2 = float((2 * o * cell) ** 2)
+        q = n_in / a2 - (n_out - n_in) / (b2 - a2)
+        r = jnp.float32(s * cell / inner_scale)
+        if best_q is None:
+            best_q, best_r = q, jnp.full_like(q, r)
+        else:
+            better = q > best_q
+            best_q = jnp.where(better, q, best_q)
+            best_r = jnp.where(better, r, best_r)
+    peak = _local_max(best_q) & (best_q >= min_score)
+    n_x = best_q.shape[1]
+    score, idx = lax.top_k(jnp.where(peak, best_q, -2.0).reshape(-1), max_peaks)
+    i, j = idx // n_x, idx % n_x
+    dtype = jnp.result_type(float)
+    centre = jnp.stack([j * cell - 0.5, i * cell - 0.5], axis=-1).astype(dtype)
+    radius = best_r.reshape(-1)[idx].astype(dtype)
+    centre = jnp.stack([mean_shift_centre(m, centre[k], radius[k]) for k in range(max_peaks)])
+    return SkinPeaks(centre=centre, radius=radius, score=score, valid=score >= min_score)
 
 
 def match_stereo(
     rig: StereoRig,
-    left: SkinComponents,
-    right: SkinComponents,
+    left: SkinPeaks,
+    right: SkinPeaks,
     *,
     depth_range: tuple[float, float] = (0.4, 6.0),
-    max_reprojection: float = 4.0,
-    max_area_ratio: float = 2.5,
+    max_reprojection: float = 3.0,
+    max_radius_ratio: float = 1.7,
 ) -> BlobCandidates:
-    """Match left and right skin components into 3-D candidates (module docstring).
+    """Match left and right peaks into 3-D candidates (module docstring, step 2).
 
     Args:
         rig: the stereo rig.
-        left: components of the left image.
-        right: components of the right image.
+        left: peaks of the left image.
+        right: peaks of the right image.
         depth_range: admissible depth in both cameras (metres).
-        max_reprojection: admissible reprojection error in pixels, plus 10 % of the component's
-            radius in pixels (centroids of a blob seen from two sides differ a little).
-        max_area_ratio: admissible ratio of the two areas.
+        max_reprojection: admissible reprojection error in pixels, plus 15 % of the radius in
+            pixels (centres of a blob seen from two sides differ a little).
+        max_radius_ratio: admissible ratio of the two image radii.
 
     Returns:
-        :class:`BlobCandidates` with K entries (K = components per image).
+        :class:`BlobCandidates` with K entries.
     """
     dtype = rig.left.intrinsics.dtype
     K = left.centre.shape[0]
@@ -147,10 +214,10 @@ def match_stereo(
     err = jnp.max(jnp.sqrt(jnp.sum(res * res, axis=-1)), axis=-1)
     zl = project(rig.left, X).depth
     zr = project(rig.right, X).depth
-    al = jnp.broadcast_to(left.area[:, None].astype(dtype), (K, K))
-    ar = jnp.broadcast_to(right.area[None, :].astype(dtype), (K, K))
-    ratio = jnp.maximum(al, ar) / jnp.maximum(jnp.minimum(al, ar), 1e-6)
-    r_px = jnp.sqrt(0.5 * (al + ar) / jnp.pi)
+    rl = jnp.broadcast_to(left.radius[:, None].astype(dtype), (K, K))
+    rr = jnp.broadcast_to(right.radius[None, :].astype(dtype), (K, K))
+    ratio = jnp.maximum(rl, rr) / jnp.maximum(jnp.minimum(rl, rr), 1e-6)
+    r_px = 0.5 * (rl + rr)
     ok = (
         left.valid[:, None]
         & right.valid[None, :]
@@ -158,11 +225,11 @@ def match_stereo(
         & (zl < depth_range[1])
         & (zr > depth_range[0])
         & (zr < depth_range[1])
-        & (err < max_reprojection + 0.1 * r_px)
-        & (ratio < max_area_ratio)
+        & (err < max_reprojection + 0.15 * r_px)
+        & (ratio < max_radius_ratio)
         & jnp.all(jnp.isfinite(X), axis=-1)
     )
-    cost = jnp.where(ok, err / (1.0 + 0.1 * r_px) + jnp.log(ratio), jnp.inf)
+    cost = jnp.where(ok, err / (1.0 + 0.15 * r_px) + jnp.log(ratio), jnp.inf)
 
     def pick(c, _):
         flat = jnp.argmin(c)
@@ -173,8 +240,7 @@ def match_stereo(
 
     _, (ii, jj, good) = lax.scan(pick, cost, None, length=K)
     pos = X[ii, jj]
-    z = zl[ii, jj]
-    area = 0.5 * (al[ii, jj] + ar[ii, jj])
-    radius = jnp.sqrt(area / jnp.pi) * z / rig.left.intrinsics[0]
+    radius = r_px[ii, jj] * zl[ii, jj] / rig.left.intrinsics[0]
+    score = jnp.minimum(left.score[ii], right.score[jj]).astype(dtype)
     centres = jnp.stack([cl[ii, jj], cr[ii, jj]], axis=1)
-    return BlobCandidates(position=pos, radius=radius, area=area, centres=centres, valid=good)
+    return BlobCandidates(position=pos, radius=radius, score=score, centres=centres, valid=good)

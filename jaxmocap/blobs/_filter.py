@@ -51,7 +51,7 @@ from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 from ..cameras import StereoRig, project, triangulate
 from ..images import ImageFeatures
 from ._boxes import box_count, cell_integral
-from ._detect import BlobCandidates, match_stereo, skin_components
+from ._detect import BlobCandidates, match_stereo, skin_peaks
 
 
 BLOB_NAMES = ("head", "left_hand", "right_hand")
@@ -441,19 +441,23 @@ def detect_candidates(params: BlobParams, obs: ImageFeatures) -> BlobCandidates:
     """Stereo skin blob candidates of a frame (:mod:`jaxmocap.blobs._detect`).
 
     Args:
-        params: tracker parameters (rig, detector sizes, depth range).
+        params: tracker parameters (rig, detector sizes, depth range); the detector's squares
+            have the fixed proportions of :func:`skin_peaks` (static, so that its box sizes are).
         obs: features of one stereo frame (``skin`` of shape ``(2, H, W)``).
 
     Returns:
         :class:`BlobCandidates` (``K = max_candidates``).
     """
-    comps = jax.vmap(
-        lambda m: skin_components(m, cell=params.detect_cell, max_components=params.max_candidates)
-    )(obs.skin)
-    left = jax.tree_util.tree_map(lambda x: x[0], comps)
-    right = jax.tree_util.tree_map(lambda x: x[1], comps)
+    peaks = [
+        skin_peaks(
+            obs.skin[c],
+            cell=params.detect_cell,
+            max_peaks=params.max_candidates,
+        )
+        for c in range(2)
+    ]
     return match_stereo(
-        params.rig, left, right, depth_range=(params.depth_range[0], params.depth_range[1])
+        params.rig, peaks[0], peaks[1], depth_range=(params.depth_range[0], params.depth_range[1])
     )
 
 
@@ -466,16 +470,16 @@ def _fits(params, cand: BlobCandidates, b: int | Array) -> Array:
 def _assign(params: BlobParams, cand: BlobCandidates) -> tuple[Array, Array]:
     """Initial assignment: (positions (3, 3), found (3,)) from candidates."""
     fits_head = _fits(params, cand, HEAD)
-    head_i = jnp.argmax(jnp.where(fits_head, cand.area, -1.0))
+    head_i = jnp.argmax(jnp.where(fits_head, cand.score, -1.0))
     head_ok = fits_head[head_i]
     head = cand.position[head_i]
-    K = cand.area.shape[0]
+    K = cand.score.shape[0]
     near = jnp.sum((cand.position - head) ** 2, -1) < params.reach**2
     fits_hand = _fits(params, cand, LEFT_HAND) & (jnp.arange(K) != head_i) & (near | ~head_ok)
     # exclude candidates overlapping the head
-    apart = jnp.sqrt(jnp.sum((cand.position - head) ** 2, -1)) > params.radius[0]
+    apart = jnp.sqrt(jnp.sum((cand.position - head) ** 2, -1)) > params.radius[0] + params.radius[1]
     fits_hand = fits_hand & (apart | ~head_ok)
-    score = jnp.where(fits_hand, cand.area, -1.0)
+    score = jnp.where(fits_hand, cand.score, -1.0)
     order = jnp.argsort(-score)
     i1, i2 = order[0], order[1]
     ok1, ok2 = fits_hand[i1], fits_hand[i2]

@@ -21,7 +21,7 @@ def centers_widths(n, alpha_x, overlap):
 
 def forcing(w, x, c, h):
     """f(x) = x * sum_i psi_i w_i / sum_i psi_i, with the max subtracted for stability."""
-    e = np.array([-h[i] * (x - c[i]) ** 2 for i in range(len(c))])
+    e = -h * (x - c) ** 2
     psi = np.exp(e - e.max())
     return x * (psi @ w) / psi.sum()
 

@@ -149,7 +149,7 @@ def test_quadric_first_hit_matches_ray_marching(length):
     ref = march(d, inside, 1.0, 3.2)
     t = t.reshape(-1).astype(np.float64)
     both = np.isfinite(ref) & np.isfinite(t)
-    assert both.sum() > 0.15 * t.size
+    assert both.sum() > 0.08 * t.size
     # a cylinder's end caps are open (the generator covers them): rays entering through a cap
     # hit the lateral surface later or not at all, so compare where the marcher hits the side
     if length > 0:

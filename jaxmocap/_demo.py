@@ -1,0 +1,105 @@
+"""``jaxmocap demo``: the whole chain on built-in data, with results, figures and a summary."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import time
+
+import numpy as np
+
+
+def _prepare(out: pathlib.Path, force: bool) -> None:
+    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
+        raise FileExistsError(f"output folder exists and is not empty: {out} (use --force to write into it)")
+    out.mkdir(parents=True, exist_ok=True)
+
+
+def _write_tracking(out: pathlib.Path, res) -> None:
+    np.savez(out / "tracked.npz", fps=res.fps, arm_angles=res.arm_angles, arm_angles_raw=res.arm_angles_raw,
+             shoulder_offsets=res.shoulder_offsets, joints_left_cam=res.joints,
+             hands_measured=res.hands_measured, edge_error=res.edge_error,
+             distance_error=res.distance_error, unreliable=res.unreliable)  # fmt: skip
+    names = ["head", "l_shoulder", "l_elbow", "l_hand", "r_shoulder", "r_elbow", "r_hand"]
+    header = ["frame", "time_s"]
+    header += [f"{arm}_theta{j + 1}_rad" for arm in ("left", "right") for j in range(4)]
+    header += [f"{n}_{c}_m" for n in names for c in "xyz"]
+    header += ["left_unreliable", "right_unreliable"]
+    t = res.arm_angles.shape[0]
+    rows = np.concatenate([np.arange(t)[:, None], (np.arange(t) / res.fps)[:, None],
+                           res.arm_angles.reshape(t, -1), res.joints.reshape(t, -1),
+                           res.unreliable.astype(float)], axis=1)  # fmt: skip
+    np.savetxt(out / "tracked.csv", rows, delimiter=",", header=",".join(header), comments="",
+               fmt="%.6g")  # fmt: skip
+
+
+def _tracking_errors(res, gt) -> dict:
+    el = np.linalg.norm(res.joints[:, [2, 5]] - gt.joints_left_cam[:, [2, 5]], axis=-1) * 1000
+    ha = np.linalg.norm(res.joints[:, [3, 6]] - gt.joints_left_cam[:, [3, 6]], axis=-1) * 1000
+    return {
+        "elbow_err_mm_mean": float(el.mean()),
+        "elbow_err_mm_p95": float(np.percentile(el, 95)),
+        "hand_err_mm_mean": float(ha.mean()),
+        "fail_frac": float(np.mean(el > 100.0)),
+        "elbow_err_mm_per_frame": el.tolist(),
+    }
+
+
+def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) -> int:
+    from . import _plots
+    from ._capture import track
+    from ._recording import open_recording
+    from .scene import SceneConfig, render_recording
+
+    out = pathlib.Path(out)
+    _prepare(out, force)
+    timings: dict[str, float] = {}
+    summary: dict = {"quick": quick, "seed": seed}
+
+    # 1. a built-in scene with ground truth
+    frames = 45 if quick else 150
+    t0 = time.perf_counter()
+    render_recording("builtin:wave", out / "recording", SceneConfig(mismatch="mild", seed=seed),
+                     num_frames=frames, force=force)  # fmt: skip
+    timings["render_s"] = time.perf_counter() - t0
+    rec = open_recording(out / "recording")
+    gt = rec.ground_truth
+
+    # 2. markerless capture of both arms
+    import jax.random as jr
+
+    t0 = time.perf_counter()
+    res = track(rec, key=jr.key(seed), progress=True)
+    timings["track_s"] = time.perf_counter() - t0
+    _write_tracking(out, res)
+    errors = _tracking_errors(res, gt)
+    summary["tracking"] = {k: v for k, v in errors.items() if not k.endswith("per_frame")}
+    summary["tracking"]["frames"] = int(rec.num_frames)
+    summary["tracking"]["frames_per_s_incl_compile"] = rec.num_frames / timings["track_s"]
+
+    # 3. figures and videos
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    overlays = []
+    for k, (left, _) in enumerate(rec.iter_frames()):
+        overlays.append(_plots.overlay_frame(left, rec.rig.left, res.joints[k], res.joints[k][[0, 3, 6]],
+                                             np.r_[True, res.hands_measured[k]], gt.joints_left_cam[k]))  # fmt: skip
+    _plots.write_overlay_video(figs / "overlay_left.mp4", overlays, rec.fps)
+    step = max(1, len(overlays) // 12) if quick else 60 if len(overlays) >= 240 else max(1, len(overlays) // 12)
+    pick = list(range(0, len(overlays), step))
+    _plots.contact_sheet(figs / "contact_sheet.png", [overlays[i] for i in pick], [f"frame {i + 1}" for i in pick])
+    _plots.plot_arm_angles(figs / "arm_angles.png", rec.fps, res.arm_angles, truth=gt.arm_angles)
+    _plots.plot_error_curves(
+        figs / "errors.png",
+        {"left arm": (res.distance_error[:, 0] * 1000, res.edge_error[:, 0]),
+         "right arm": (res.distance_error[:, 1] * 1000, res.edge_error[:, 1])},
+        title="distance and edge error of the estimate per frame")  # fmt: skip
+
+    summary["timings_s"] = timings
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    t = summary["tracking"]
+    print(f"jaxmocap demo -> {out}")
+    print(f"  tracking   {t['frames']} frames  elbow {t['elbow_err_mm_mean']:.1f} mm (p95 "
+          f"{t['elbow_err_mm_p95']:.1f})  hand {t['hand_err_mm_mean']:.1f} mm  fail {100 * t['fail_frac']:.1f} %")  # fmt: skip
+    print(f"  time       render {timings['render_s']:.1f} s, track {timings['track_s']:.1f} s (incl. compile)")
+    return 0

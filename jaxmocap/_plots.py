@@ -1,0 +1,134 @@
+"""Figures and videos: model overlays (paper A Fig. 12), angle trajectories (Figs. 10-11), error
+curves (Figs. 2, 3, 5, 8) and robot playback. Matplotlib with the Agg backend, OpenCV for video."""
+
+from __future__ import annotations
+
+import os
+import pathlib
+
+import cv2
+import numpy as np
+
+from .cameras import project
+
+
+def _mpl():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+_ARM_COLOURS = ((255, 255, 255), (255, 255, 255))
+
+
+def overlay_frame(image: np.ndarray, camera, joints: np.ndarray, measured: np.ndarray | None = None,
+                  measured_ok: np.ndarray | None = None, truth: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    """Draw the estimated model (white lines, black joint dots) onto an RGB image; red dots mark
+    the measured head/hands (as in Fig. 12), green crosses the ground truth when given."""
+    img = np.ascontiguousarray(image.copy())
+    uv = np.asarray(project(camera, np.asarray(joints, np.float64)).pixels)
+    pts = np.round(uv).astype(int)
+    for chain in ((1, 2, 3), (4, 5, 6)):
+        for a, b in zip(chain[:-1], chain[1:]):
+            cv2.line(img, tuple(pts[a]), tuple(pts[b]), (255, 255, 255), 3, cv2.LINE_AA)
+    cv2.line(img, tuple(pts[1]), tuple(pts[4]), (255, 255, 255), 2, cv2.LINE_AA)
+    for p in pts:
+        cv2.circle(img, tuple(p), 5, (0, 0, 0), -1, cv2.LINE_AA)
+    if truth is not None:
+        tv = np.round(np.asarray(project(camera, np.asarray(truth, np.float64)).pixels)).astype(int)
+        for p in tv:
+            cv2.drawMarker(img, tuple(p), (0, 220, 0), cv2.MARKER_CROSS, 10, 2)
+    if measured is not None:
+        mv = np.round(np.asarray(project(camera, np.asarray(measured, np.float64)).pixels)).astype(int)
+        ok = np.ones(len(mv), bool) if measured_ok is None else np.asarray(measured_ok)
+        for p, good in zip(mv, ok):
+            if good:
+                cv2.circle(img, tuple(p), 4, (255, 0, 0), -1, cv2.LINE_AA)
+    return img
+
+
+def write_overlay_video(path: str | os.PathLike, frames, fps: float) -> pathlib.Path:
+    """Write RGB frames (an iterable of (H, W, 3) uint8) to an mp4 file."""
+    path = pathlib.Path(path)
+    writer = None
+    try:
+        for f in frames:
+            if writer is None:
+                h, w = f.shape[:2]
+                writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
+                if not writer.isOpened():
+                    raise ValueError(f"{path}: OpenCV could not open an mp4 writer")
+            writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    finally:
+        if writer is not None:
+            writer.release()
+    return path
+
+
+def contact_sheet(path: str | os.PathLike, frames: list[np.ndarray], labels: list[str], cols: int = 4) -> pathlib.Path:
+    """A grid of frames (row-wise, as Fig. 12), each labelled, saved as PNG."""
+    plt = _mpl()
+    rows = int(np.ceil(len(frames) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.5 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.axis("off")
+    for ax, f, lab in zip(axes.ravel(), frames, labels):
+        ax.imshow(f)
+        ax.set_title(lab, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return pathlib.Path(path)
+
+
+def plot_arm_angles(path, fps: float, angles: np.ndarray, truth: np.ndarray | None = None,
+                    other: np.ndarray | None = None, other_fps: float | None = None,
+                    other_label: str = "15 Hz", label: str = "tracked") -> pathlib.Path:  # fmt: skip
+    """theta1..theta4 of both arms over time (paper A Figs. 10-11); solid: ``angles``, dashed:
+    ``other`` (e.g. every second frame), dotted black: ground truth."""
+    plt = _mpl()
+    t = np.arange(len(angles)) / fps
+    fig, axes = plt.subplots(2, 4, figsize=(14, 5.5), sharex=True)
+    for arm, name in enumerate(("left arm", "right arm")):
+        for j in range(4):
+            ax = axes[arm, j]
+            ax.plot(t, angles[:, arm, j], "-", color="C0", label=label)
+            if other is not None:
+                to = np.arange(len(other)) / (other_fps or fps)
+                ax.plot(to, other[:, arm, j], "--", color="C1", label=other_label)
+            if truth is not None:
+                ax.plot(t, truth[:, arm, j], ":", color="k", label="ground truth")
+            ax.set_title(f"{name}: theta{j + 1}")
+            ax.set_ylabel("rad")
+            if arm == 1:
+                ax.set_xlabel("time [s]")
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return pathlib.Path(path)
+
+
+def plot_error_curves(path, curves: dict[str, tuple[np.ndarray, np.ndarray]], title: str = "") -> pathlib.Path:
+    """Distance error [mm] and edge error per frame (paper A Figs. 2, 3, 5, 8): each entry
+    name -> (distance_mm [T], edge [T]); the first is drawn solid, the others dashed."""
+    plt = _mpl()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+    for k, (name, (dist, edge)) in enumerate(curves.items()):
+        style = "-" if k == 0 else "--"
+        axes[0].plot(dist, style, label=name)
+        axes[1].plot(edge, style, label=name)
+    axes[0].set_xlabel("frame")
+    axes[0].set_ylabel("Euclidean distance error [mm]")
+    axes[1].set_xlabel("frame")
+    axes[1].set_ylabel("edge error")
+    axes[0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return pathlib.Path(path)

@@ -1,0 +1,403 @@
+"""MMM motion -> robot joint trajectory: the whole of paper B's reproduction module.
+
+:func:`retarget_problem` turns an :class:`MMMMotion` into per-frame arrays: the robot reference
+configuration (the MMM configuration mapped through the joint map, before Eq. 2) and, per arm,
+the designated TCP target in the arm's base frame. :func:`retarget` solves every frame (vmapped
+over frames) with the optimisation or a baseline; :func:`retarget_online` runs the same solve as
+a ``lax.scan`` over frames, warm-started from the previous frame; :class:`OnlineRetargeter` is
+the per-frame entry point of a streaming mapping process (one jitted call per incoming frame).
+
+Designated TCP target (paper B extends the MMM by it; this is the choice made here). For each arm
+the human hand position relative to the human shoulder, expressed in the human body (chest)
+frame, is scaled by ``l_robot / l_human`` and placed at the robot's shoulder, in the robot's body
+frame::
+
+    v      = R_body0 R_body(t)^T (hand(t) - shoulder(t))          (MMM world, body-frame axes)
+    p_hat  = shoulder_robot + (l_robot / l_human) R_base0^T A v    (robot arm base frame)
+
+``hand`` is the motion's designated TCP target of that arm (``tcp_targets[arm.target]``, e.g. a
+measured hand position) when the motion has one, else the MMM model's hand TCP by forward
+kinematics; ``shoulder`` and the body frame come from the MMM model (root pose applied).
+``l = |shoulder-elbow| + |elbow-wrist| + |wrist-TCP|`` at the zero (reference) pose for both the
+MMM model (at the motion's body height) and the robot. Body-relative coordinates make the target
+independent of where the subject stands and of the robot's torso joints (which are mapped one to
+one, like the head, and not optimised: paper B keeps the hip fixed).
+"""
+
+from __future__ import annotations
+
+import difflib
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float
+
+from kinematics import KinematicTree, frame_poses, frame_positions, mmm_model
+
+from ._baselines import jacobian_transpose_arm, one_to_one_arm
+from ._joint_map import RobotModel, map_configuration, measured_joints
+from ._mmm_motion import MMMMotion, root_transforms, validate_mmm_motion
+from ._solve import ArmFrame, ArmKinematics, ArmSolution, SolverConfig, solve_arm, stackable
+
+METHODS = ("optimized", "one_to_one", "jacobian_transpose")
+"""Retargeting methods: paper B's optimisation and the two baselines it compares against."""
+DEFAULT_HEIGHT = 1.75
+"""Body height (m) assumed for a motion whose file gives none."""
+
+
+class RetargetProblem(NamedTuple):
+    """Per-frame inputs of the MMM -> robot solve (:func:`retarget_problem`)."""
+
+    timestamps: Float[np.ndarray, " T"]
+    reference: Float[Array, "T J"]
+    """Robot reference configuration sigma-hat (mapped, before Eq. 2)."""
+    targets: Float[Array, "T A 3"]
+    """Designated TCP target per arm, in the arm's base frame (m)."""
+    weights: Float[Array, "A n"]
+    """Joint weights w_i of Eq. 1 per arm (1 measured, ``unmeasured_weight`` otherwise)."""
+    measured: Bool[np.ndarray, " J"]
+    """Robot joints the motion determines (others sit at the reference pose)."""
+    height: float
+    """Body height of the MMM model used (m)."""
+    human_arm_length: Float[np.ndarray, " A"]
+    """l_human per arm (m)."""
+
+
+class RetargetResult(NamedTuple):
+    """A robot joint trajectory and its per-frame accuracy (:func:`retarget`)."""
+
+    joint_names: tuple[str, ...]
+    timestamps: Float[np.ndarray, " T"]
+    q: Float[np.ndarray, "T J"]
+    """Robot joint angles (rad), within the joint limits."""
+    reference: Float[np.ndarray, "T J"]
+    """The mapped reference sigma-hat before Eq. 2 (may violate the limits)."""
+    arm_names: tuple[str, ...]
+    targets: Float[np.ndarray, "T A 3"]
+    """Designated TCP targets in the robot's root frame (m)."""
+    tcp: Float[np.ndarray, "T A 3"]
+    """Robot TCP positions in the robot's root frame (m)."""
+    tcp_error: Float[np.ndarray, "T A"]
+    """|tcp - target| (m)."""
+    joint_error: Float[np.ndarray, "T A"]
+    """Mean |q_i - clip(sigma_hat_i)| over the arm's measured joints (rad)."""
+    reachable: Bool[np.ndarray, "T A"]
+    """Whether the target is reachable within the joint limits (reported, never raised)."""
+    num_steps: np.ndarray
+    """[T, A] solver iterations."""
+    measured: Bool[np.ndarray, " J"]
+    method: str
+
+
+# ----------------------------------------------------------------------------- problem
+
+
+def _human_arm_length(mmm_tree: KinematicTree, frames: tuple[str, ...]) -> float:
+    pos = np.asarray(frame_positions(mmm_tree, jnp.zeros(mmm_tree.num_joints, mmm_tree.origins.dtype),
+                                     frames[:4]))  # fmt: skip
+    return float(sum(np.linalg.norm(pos[k + 1] - pos[k]) for k in range(3)))
+
+
+def mmm_configurations(motion: MMMMotion, mmm_tree: KinematicTree) -> np.ndarray:
+    """[T, Jm] MMM model configurations of a motion (joints it lacks are 0).
+
+    Raises:
+        ValueError: the motion names joints the MMM model does not have (with close matches).
+    """
+    m = validate_mmm_motion(motion)
+    known = set(mmm_tree.joint_names)
+    unknown = [n for n in m.joint_names if n not in known]
+    if unknown:
+        hints = []
+        for n in unknown:
+            close = difflib.get_close_matches(n, mmm_tree.joint_names, n=2)
+            hints.append(f"{n!r}" + (f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""))
+        label = f"motion {m.name!r}" if m.name else "the motion"
+        raise ValueError(f"{label} names joint(s) the MMM model does not have: {', '.join(hints)}")
+    q = np.zeros((len(m.timestamps), mmm_tree.num_joints))
+    q[:, [mmm_tree.joint_index(n) for n in m.joint_names]] = m.joint_angles
+    return q
+
+
+def _frame_problem(robot: RobotModel, mmm_tree: KinematicTree, l_human: Array, q_mmm: Array,
+                   root: Array, given: Array):  # fmt: skip
+    """(reference [J], targets [A, 3]) for one frame; ``given`` [A, 3] is NaN where absent."""
+    ref = map_configuration(robot, mmm_tree, q_mmm)
+    targets = []
+    for a, arm in enumerate(robot.arms):
+        sh, _, _, tcp, body = arm.mmm_frames
+        p = frame_poses(mmm_tree, q_mmm, (sh, tcp, body))
+        p0 = frame_poses(mmm_tree, jnp.zeros_like(q_mmm), (body,))[0]
+        rr, tr = root[:3, :3], root[:3, 3]
+        shoulder = rr @ p[0, :3, 3] + tr
+        hand_fk = rr @ p[1, :3, 3] + tr
+        hand = jnp.where(jnp.isnan(given[a]), hand_fk, given[a])
+        body_rot = rr @ p[2, :3, :3]
+        v = p0[:3, :3] @ body_rot.T @ (hand - shoulder)
+        targets.append(arm.shoulder_local + (arm.length / l_human[a]) * (arm.target_rotation @ v))
+    return ref, jnp.stack(targets)
+
+
+_frame_problems = eqx.filter_jit(jax.vmap(_frame_problem, in_axes=(None, None, None, 0, 0, 0)))
+
+
+def retarget_problem(
+    robot: RobotModel, motion: MMMMotion, *, height: float | None = None,
+    unmeasured_weight: float = 0.1,
+) -> RetargetProblem:  # fmt: skip
+    """Reference configurations and designated TCP targets of every frame of a motion.
+
+    Args:
+        robot: the compiled robot (:func:`retarget.robot_model`).
+        motion: the MMM motion (joints named as in the MMM model; a subset is fine).
+        height: body height (m) of the MMM model; default the motion's, else
+            :data:`DEFAULT_HEIGHT`.
+        unmeasured_weight: w_i of arm joints the motion does not determine.
+
+    Returns:
+        The :class:`RetargetProblem`.
+
+    Raises:
+        ValueError: unknown MMM joint names, or a non-positive height.
+    """
+    m = validate_mmm_motion(motion)
+    h = height if height is not None else (m.model.height or DEFAULT_HEIGHT)
+    if not (isinstance(h, (int, float)) and np.isfinite(h) and h > 0):
+        raise ValueError(f"height must be a positive number of metres, got {h!r}")
+    dtype = robot.tree.origins.dtype
+    mmm = mmm_model(float(h), dtype=dtype)
+    q_mmm = mmm_configurations(m, mmm.tree)
+    root = root_transforms(m)
+    n_frames = len(m.timestamps)
+    given = np.full((n_frames, len(robot.arms), 3), np.nan)
+    for a, arm in enumerate(robot.arms):
+        if arm.target in m.tcp_targets:
+            given[:, a] = m.tcp_targets[arm.target]
+    l_human = np.array([_human_arm_length(mmm.tree, arm.mmm_frames) for arm in robot.arms])
+    ref, targets = _frame_problems(robot, mmm.tree, jnp.asarray(l_human, dtype), jnp.asarray(q_mmm, dtype),
+                                   jnp.asarray(root, dtype), jnp.asarray(given, dtype))  # fmt: skip
+    measured = measured_joints(robot, m.joint_names)
+    weights = jnp.asarray(np.stack([np.where(measured[list(arm.joint_index)], 1.0, unmeasured_weight)
+                                    for arm in robot.arms]), dtype)  # fmt: skip
+    return RetargetProblem(timestamps=m.timestamps, reference=ref, targets=targets, weights=weights,
+                           measured=measured, height=float(h), human_arm_length=l_human)  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- solving
+
+
+def arm_kinematics(robot: RobotModel) -> tuple[ArmKinematics, ...]:
+    """The per-arm solve data of a robot."""
+    return tuple(ArmKinematics(a.chain, a.lower, a.upper, a.length) for a in robot.arms)
+
+
+def _arm_solver(method: str):
+    if method == "optimized":
+        return solve_arm
+    if method == "one_to_one":
+        return one_to_one_arm
+    if method == "jacobian_transpose":
+        return jacobian_transpose_arm
+    raise ValueError(f"unknown retargeting method {method!r}; methods are {METHODS}")
+
+
+def _solve_frame(method: str, config: SolverConfig, kins, idx, weights, ref, prev, targets, warm=None):
+    fn = _arm_solver(method)
+    frames = tuple(ArmFrame(ref[jnp.asarray(i)], prev[jnp.asarray(i)], targets[a], weights[a])
+                   for a, i in enumerate(idx))  # fmt: skip
+    if len(kins) > 1 and stackable(kins):
+        stack = lambda xs: jax.tree.map(lambda *v: jnp.stack(v), *xs)  # noqa: E731
+        if warm is None:
+            sol = jax.vmap(lambda k, f: fn(config, k, f))(stack(kins), stack(frames))
+        else:
+            sol = jax.vmap(lambda k, f, w: fn(config, k, f, w))(stack(kins), stack(frames), warm)
+        return sol
+    sols = [fn(config, k, f, None if warm is None else warm[a]) for a, (k, f) in enumerate(zip(kins, frames))]
+    return jax.tree.map(lambda *v: jnp.stack(v), *sols)
+
+
+@eqx.filter_jit
+def _solve_batch(method, config, kins, idx, weights, reference, targets):
+    prev = jnp.concatenate([reference[:1], reference[:-1]], axis=0)
+    return jax.vmap(lambda r, p, t: _solve_frame(method, config, kins, idx, weights, r, p, t))(
+        reference, prev, targets
+    )
+
+
+@eqx.filter_jit
+def _solve_scan(method, config, kins, idx, weights, reference, targets):
+    lower = [k.lower for k in kins]
+    upper = [k.upper for k in kins]
+    warm0 = jnp.stack([jnp.clip(reference[0][jnp.asarray(i)], lo, hi) for i, lo, hi in zip(idx, lower, upper)])
+
+    def body(carry, xs):
+        prev, warm = carry
+        ref, tg = xs
+        sol = _solve_frame(method, config, kins, idx, weights, ref, prev, tg, warm)
+        return (ref, sol.q), sol
+
+    _, sols = jax.lax.scan(body, (reference[0], warm0), (reference, targets))
+    return sols
+
+
+def _assemble(robot: RobotModel, problem: RetargetProblem, sols: ArmSolution, method: str) -> RetargetResult:
+    ref = np.asarray(problem.reference)
+    q = np.clip(ref, np.asarray(robot.tree.lower), np.asarray(robot.tree.upper))
+    sq = np.asarray(sols.q)  # [T, A, n]
+    for a, arm in enumerate(robot.arms):
+        q[:, list(arm.joint_index)] = sq[:, a]
+    names_tcp = tuple(robot.tree.frame_names[robot.tree.frame_index(arm.base_frame)] for arm in robot.arms)
+    base = np.asarray(frame_poses(robot.tree, jnp.asarray(q), names_tcp))  # [T, A, 4, 4]
+    tl = np.asarray(problem.targets)
+    targets = np.einsum("taij,taj->tai", base[..., :3, :3], tl) + base[..., :3, 3]
+    tcp = np.einsum("taij,taj->tai", base[..., :3, :3], np.asarray(sols.tcp)) + base[..., :3, 3]
+    clipped = np.clip(ref, np.asarray(robot.tree.lower), np.asarray(robot.tree.upper))
+    jerr = np.zeros((len(q), len(robot.arms)))
+    for a, arm in enumerate(robot.arms):
+        idx = list(arm.joint_index)
+        meas = problem.measured[idx]
+        if meas.any():
+            jerr[:, a] = np.mean(np.abs(q[:, idx] - clipped[:, idx])[:, meas], axis=1)
+    return RetargetResult(
+        joint_names=robot.joint_names, timestamps=problem.timestamps, q=q, reference=ref,
+        arm_names=tuple(a.name for a in robot.arms), targets=targets, tcp=tcp,
+        tcp_error=np.asarray(sols.tcp_error), joint_error=jerr, reachable=np.asarray(sols.reachable),
+        num_steps=np.asarray(sols.num_steps), measured=problem.measured, method=method,
+    )  # fmt: skip
+
+
+def retarget(
+    robot: RobotModel,
+    motion: MMMMotion | RetargetProblem,
+    config: SolverConfig = SolverConfig(),
+    *,
+    method: str = "optimized",
+    online: bool = False,
+) -> RetargetResult:
+    """Map an MMM motion onto a robot, frame by frame (paper B, Sec. V).
+
+    Args:
+        robot: the compiled robot (:func:`retarget.robot_model`).
+        motion: an :class:`MMMMotion`, or a :class:`RetargetProblem` already prepared from one.
+        config: solver settings (paper B's by default).
+        method: ``"optimized"`` (paper B), ``"one_to_one"`` (the mapped reference clamped to the
+            bounds, Eq. 2) or ``"jacobian_transpose"`` (Jacobian-transpose inverse kinematics of
+            the TCP target, started at the one-to-one posture).
+        online: solve the frames in sequence (``lax.scan``, each warm-started from the previous
+            frame's solution) instead of all at once (``vmap``).
+
+    Returns:
+        The :class:`RetargetResult`; unreachable targets are flagged per frame in ``reachable``.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown retargeting method {method!r}; methods are {METHODS}")
+    problem = motion if isinstance(motion, RetargetProblem) else retarget_problem(
+        robot, motion, unmeasured_weight=config.unmeasured_weight)
+    kins = arm_kinematics(robot)
+    idx = tuple(a.joint_index for a in robot.arms)
+    solve = _solve_scan if online else _solve_batch
+    sols = solve(method, config, kins, idx, problem.weights, problem.reference, problem.targets)
+    return _assemble(robot, problem, sols, method)
+
+
+def retarget_online(robot: RobotModel, motion: MMMMotion | RetargetProblem,
+                    config: SolverConfig = SolverConfig(), *, method: str = "optimized") -> RetargetResult:  # fmt: skip
+    """:func:`retarget` with ``online=True``: a warm-started ``lax.scan`` over the frames."""
+    return retarget(robot, motion, config, method=method, online=True)
+
+
+# ----------------------------------------------------------------------------- streaming
+
+
+class OnlineOutput(NamedTuple):
+    """One frame out of :class:`OnlineRetargeter`."""
+
+    q: Float[Array, " J"]
+    tcp_error: Float[Array, " A"]
+    reachable: Bool[Array, " A"]
+
+
+class _OnlineState(NamedTuple):
+    prev_ref: Array
+    warm: Array
+    started: Array
+
+
+@eqx.filter_jit
+def _online_step(robot, mmm_tree, l_human, config, weights, state, q_mmm, root, given):
+    ref, targets = _frame_problem(robot, mmm_tree, l_human, q_mmm, root, given)
+    kins = arm_kinematics(robot)
+    idx = tuple(a.joint_index for a in robot.arms)
+    prev = jnp.where(state.started, state.prev_ref, ref)
+    warm = jnp.where(state.started, state.warm,
+                     jnp.stack([jnp.clip(ref[jnp.asarray(i)], k.lower, k.upper) for i, k in zip(idx, kins)]))
+    sol = _solve_frame("optimized", config, kins, idx, weights, ref, prev, targets, warm)
+    q = jnp.clip(ref, robot.tree.lower, robot.tree.upper)
+    for a, i in enumerate(idx):
+        q = q.at[jnp.asarray(i)].set(sol.q[a])
+    return _OnlineState(ref, sol.q, jnp.array(True)), OnlineOutput(q, sol.tcp_error, sol.reachable)
+
+
+class OnlineRetargeter:
+    """The mapping process of paper B's online mode: one MMM frame in, one robot posture out.
+
+    Each :meth:`step` is one jitted call (compiled on the first): Eq. 2-12 with the previous frame's
+    reference for delta (Eq. 3) and its solution as an extra candidate (warm start).
+
+    Args:
+        robot: the compiled robot.
+        joint_names: the MMM joint names of the incoming frames (checked against the MMM model).
+        height: body height of the MMM model (m).
+        config: solver settings.
+    """
+
+    def __init__(self, robot: RobotModel, joint_names, *, height: float = DEFAULT_HEIGHT,
+                 config: SolverConfig = SolverConfig()):  # fmt: skip
+        dtype = robot.tree.origins.dtype
+        self.robot, self.config = robot, config
+        self.mmm = mmm_model(float(height), dtype=dtype)
+        probe = MMMMotion(name="online", joint_names=tuple(joint_names), timestamps=np.zeros(1),
+                          root_position=np.zeros((1, 3)), root_rotation=np.zeros((1, 3)),
+                          joint_angles=np.zeros((1, len(tuple(joint_names)))))  # fmt: skip
+        mmm_configurations(probe, self.mmm.tree)  # raises on unknown names
+        self.joint_names = tuple(joint_names)
+        self._cols = jnp.asarray([self.mmm.tree.joint_index(n) for n in self.joint_names])
+        measured = measured_joints(robot, self.joint_names)
+        self.measured = measured
+        self._weights = jnp.asarray(np.stack([np.where(measured[list(a.joint_index)], 1.0, config.unmeasured_weight)
+                                              for a in robot.arms]), dtype)  # fmt: skip
+        self._l_human = jnp.asarray([_human_arm_length(self.mmm.tree, a.mmm_frames) for a in robot.arms], dtype)
+        self._dtype = dtype
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous frame (the next frame starts a new motion)."""
+        n = self.robot.arms[0].num_joints if self.robot.arms else 0
+        self._state = _OnlineState(jnp.zeros(self.robot.num_joints, self._dtype),
+                                   jnp.zeros((len(self.robot.arms), n), self._dtype), jnp.array(False))  # fmt: skip
+
+    def step(self, angles, root_pose=None, tcp_targets=None) -> OnlineOutput:
+        """Retarget one frame.
+
+        Args:
+            angles: MMM joint values (rad) in the order of ``joint_names``.
+            root_pose: 4x4 world-from-root transform (default identity).
+            tcp_targets: [A, 3] designated TCP targets in the MMM world (NaN rows: use the
+                model's hand), default none.
+
+        Returns:
+            :class:`OnlineOutput` (robot q, TCP error and reachability per arm).
+        """
+        a = jnp.asarray(angles, self._dtype)
+        if a.shape != (len(self.joint_names),):
+            raise ValueError(f"angles must have shape ({len(self.joint_names)},), got {a.shape}")
+        q_mmm = jnp.zeros(self.mmm.tree.num_joints, self._dtype).at[self._cols].set(a)
+        root = jnp.eye(4, dtype=self._dtype) if root_pose is None else jnp.asarray(root_pose, self._dtype)
+        given = (jnp.full((len(self.robot.arms), 3), jnp.nan, self._dtype) if tcp_targets is None
+                 else jnp.asarray(tcp_targets, self._dtype))  # fmt: skip
+        self._state, out = _online_step(self.robot, self.mmm.tree, self._l_human, self.config,
+                                        self._weights, self._state, q_mmm, root, given)  # fmt: skip
+        return out

@@ -1,0 +1,520 @@
+"""MMM -> robot: candidate initial estimates and bounded Levenberg-Marquardt (paper B, Sec. V).
+
+Per frame ``t`` and arm, with the reference ``sigma_hat^t`` (the MMM configuration mapped into the
+robot joint space, :func:`retarget.map_configuration`) and the designated TCP target ``p_hat^t``:
+
+1. **Eq. 2**: ``sigma_hat^t`` is projected onto the joint bounds; joints that were outside stay
+   fixed at the bound (``alpha_i = 0``, Eq. 4).
+2. **Eqs. 3-5**: candidates ``sigma^j = sigma_hat^t + alpha_i beta_i`` with
+   ``beta_i in {-delta_i, 0, +delta_i}``, ``delta^t = sigma_hat^t - sigma_hat^{t-1}`` (the change
+   of the projected reference since the previous frame): ``3^n`` of them (2187 for a 7-DoF arm),
+   each clipped into the bounds.
+3. **Eq. 6**: ``sigma_init = argmax_j S(sigma^j) - |sigma_hat^t - sigma^j|``. All candidates are
+   scored at once: ``candidates="vmap"`` runs forward kinematics on every candidate (vmap), the
+   default ``"factored"`` gets the same 3^n TCP positions exactly from the product structure of
+   the candidate grid (the chain is evaluated from the TCP backwards, 3 + 9 + ... + 3^n
+   point transforms instead of 3^n full chains).
+4. **Eqs. 7-12**: Levenberg-Marquardt (optimistix) on the residuals of Eq. 7, damping
+   ``(mu I + J^T J) rho = -J^T s`` (Eq. 12), ``mu`` raised on a failed and lowered on a successful
+   step (Nielsen's rule, as in Lourakis' levmar that paper B cites as [20]), and bounds enforced
+   as the paper does: ``bounds="project"``, sigma projected onto the bounds (Eq. 2) after each
+   iteration. Measured alternatives: ``"active_set"`` (joints at a bound whose gradient pushes
+   out are frozen for the step, then projected) and ``"sin"`` (smooth reparameterisation
+   ``sigma = mid + half sin(u)``, unbounded LM in ``u``). Termination as the paper's:
+   ``S'(sigma) < eps1`` or ``|rho| < eps2`` (or ``max_steps``).
+
+Reachability is reported per frame and arm, never raised: a target counts as reachable when the
+optimised TCP is within ``reach_tolerance`` of it, or else when a bounded pure-position solve
+(the same LM with zero joint weights, started from the optimum) gets there.
+
+Everything here is written for one frame and one arm; :func:`solve_arms` vmaps over the arms
+(when their chains have the same structure), batch retargeting vmaps over frames and online
+retargeting scans over them (``retarget._retarget``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import equinox as eqx
+import itertools
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+from jaxtyping import Array, Bool, Float, Int
+
+from kinematics import KinematicTree, frame_positions, rotation_about_axis
+
+from ._similarity import residuals, similarity
+
+BOUND_METHODS = ("project", "active_set", "sin")
+CANDIDATE_METHODS = ("factored", "vmap", "none")
+
+
+class SolverConfig(eqx.Module):
+    """Static settings of the MMM -> robot solve; the defaults are paper B's choices.
+
+    Toggling an ablation is a config change: ``SolverConfig(bounds="sin")``,
+    ``SolverConfig(candidates="none")``.
+    """
+
+    bounds: str = eqx.field(static=True, default="project")
+    """How LM keeps the bounds: ``"project"`` (paper B: projection after each iteration),
+    ``"active_set"`` or ``"sin"`` (see the module docstring)."""
+    candidates: str = eqx.field(static=True, default="factored")
+    """Initial estimate: ``"factored"`` or ``"vmap"`` (Eqs. 2-6, same result) or ``"none"``
+    (start LM at the projected reference)."""
+    tcp_weight: float = eqx.field(static=True, default=1.0)
+    """lambda of Eq. 1 (1 = paper B); larger favours the TCP over the joint angles."""
+    unmeasured_weight: float = eqx.field(static=True, default=0.1)
+    """Weight w_i of arm joints the motion does not measure (their reference is the neutral
+    pose); measured joints have w_i = 1."""
+    eps1: float = eqx.field(static=True, default=1e-14)
+    """Terminate when S'(sigma) < eps1."""
+    eps2: float = eqx.field(static=True, default=1e-9)
+    """Terminate when the step |rho| < eps2 (rad)."""
+    max_steps: int = eqx.field(static=True, default=100)
+    damping_tau: float = eqx.field(static=True, default=1e-3)
+    """Initial damping mu_0 = tau max diag(J^T J) (levmar's default)."""
+    reach_tolerance: float = eqx.field(static=True, default=1e-3)
+    """A target is reachable when a bounded solve gets the TCP within this distance (m)."""
+    check_reachability: bool = eqx.field(static=True, default=True)
+    """Run the pure-position solve for frames whose optimum misses the target by more than
+    ``reach_tolerance`` (otherwise such frames are reported unreachable)."""
+    warm_start: bool = eqx.field(static=True, default=True)
+    """Online: the previous frame's solution joins the candidates (scored by Eq. 6 too)."""
+
+    def __check_init__(self):
+        if self.bounds not in BOUND_METHODS:
+            raise ValueError(f"SolverConfig.bounds must be one of {BOUND_METHODS}, got {self.bounds!r}")
+        if self.candidates not in CANDIDATE_METHODS:
+            raise ValueError(
+                f"SolverConfig.candidates must be one of {CANDIDATE_METHODS}, got {self.candidates!r}"
+            )
+        for name in ("tcp_weight", "unmeasured_weight", "eps1", "eps2", "damping_tau", "reach_tolerance"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"SolverConfig.{name} must be a finite number >= 0, got {v!r}")
+        if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
+            raise ValueError(f"SolverConfig.max_steps must be a positive int, got {self.max_steps!r}")
+
+
+class ArmKinematics(eqx.Module):
+    """What the per-arm solve needs: the chain (base -> TCP), bounds, arm length."""
+
+    chain: KinematicTree
+    lower: Float[Array, " n"]
+    upper: Float[Array, " n"]
+    length: Float[Array, ""]
+
+
+class ArmFrame(NamedTuple):
+    """One arm's problem at one frame (all in the arm base frame)."""
+
+    reference: Float[Array, " n"]
+    """sigma_hat^t: the mapped reference (before Eq. 2), rad."""
+    previous: Float[Array, " n"]
+    """sigma_hat^{t-1} (equal to ``reference`` at the first frame)."""
+    target: Float[Array, " 3"]
+    """p_hat^t, the designated TCP target, m."""
+    weights: Float[Array, " n"]
+    """w_i of Eq. 1."""
+
+
+class ArmSolution(NamedTuple):
+    """The solve's result for one arm and frame."""
+
+    q: Float[Array, " n"]
+    """sigma^t, within the bounds."""
+    tcp: Float[Array, " 3"]
+    """FK(sigma^t), arm base frame."""
+    tcp_error: Float[Array, ""]
+    """|FK(sigma^t) - p_hat^t|, m."""
+    objective: Float[Array, ""]
+    """S'(sigma^t) (Eq. 8)."""
+    initial: Float[Array, " n"]
+    """sigma_init (Eq. 6)."""
+    num_steps: Int[Array, ""]
+    """LM iterations."""
+    reachable: Bool[Array, ""]
+    """Whether a bounded configuration puts the TCP within ``reach_tolerance`` of the target."""
+
+
+def arm_tcp(kin: ArmKinematics, q: Float[Array, " n"]) -> Float[Array, " 3"]:
+    """TCP position of an arm chain in its base frame."""
+    return frame_positions(kin.chain, q, ("tcp",))[..., 0, :]
+
+
+def _arm_residuals(q, args):
+    kin, ref, target, weights, tcp_weight = args
+    return residuals(q, ref, arm_tcp(kin, q), target, kin.length, weights, tcp_weight)
+
+
+# ----------------------------------------------------------------------------- LM (optimistix)
+
+
+def _zeros_like_struct(tree):
+    return jax.tree.map(
+        lambda s: jnp.zeros(s.shape, s.dtype) if isinstance(s, jax.ShapeDtypeStruct) else s, tree
+    )
+
+
+class _BoundedDescentState(eqx.Module):
+    f_info: Any
+    y: Array
+
+
+class BoundedDampedNewtonDescent(optx.AbstractDescent):
+    """The LM step of Eq. 12, ``(mu I + J^T J) rho = -J^T s``, then projected onto the bounds.
+
+    ``mode="project"`` (paper B) clips ``sigma + rho``; ``"active_set"`` first removes the
+    joints that sit at a bound with the gradient pushing outwards from the step (their Jacobian
+    columns), then clips; ``"none"`` leaves the step unbounded.
+    """
+
+    lower: Array
+    upper: Array
+    mode: str = eqx.field(static=True, default="project")
+    tau: float = eqx.field(static=True, default=1e-3)
+
+    def init(self, y, f_info_struct):
+        return _BoundedDescentState(f_info=_zeros_like_struct(f_info_struct), y=y)
+
+    def query(self, y, f_info, state):
+        return _BoundedDescentState(f_info=f_info, y=y)
+
+    def step(self, step_size, state):
+        y = state.y
+        jac = state.f_info.jac.as_matrix()
+        r = state.f_info.residual
+        grad = jac.T @ r
+        if self.mode == "active_set":
+            pinned = ((y <= self.lower) & (grad > 0)) | ((y >= self.upper) & (grad < 0))
+            jac = jnp.where(pinned[None, :], 0.0, jac)
+            grad = jnp.where(pinned, 0.0, grad)
+        jtj = jac.T @ jac
+        # mu = (1 / step_size) * tau max diag(J^T J): the search adapts the factor (Nielsen)
+        tiny = jnp.finfo(y.dtype).tiny
+        scale = jnp.maximum(self.tau * jnp.max(jnp.diagonal(jtj)), tiny)
+        mu = scale / jnp.maximum(step_size, jnp.finfo(y.dtype).eps)
+        rho = -jnp.linalg.solve(jtj + mu * jnp.eye(y.shape[-1], dtype=y.dtype), grad)
+        if self.mode == "none":
+            return rho, optx.RESULTS.successful
+        return jnp.clip(y + rho, self.lower, self.upper) - y, optx.RESULTS.successful
+
+
+class _DampingState(eqx.Module):
+    factor: Array
+    nu: Array
+
+
+class NielsenDamping(optx.AbstractSearch):
+    """Accept/reject and damping update of levmar (Nielsen 1999; Lourakis, paper B's [20]).
+
+    The damping is ``mu = f tau max diag(J^T J)`` with ``f = 1`` at the start (levmar's
+    ``mu_0``). With the gain ratio ``g = (actual reduction) / (reduction predicted by the linear
+    model)``, a step with ``g > 0`` is accepted and ``f *= max(1/3, 1 - (2 g - 1)^3)``; otherwise
+    it is rejected and ``f *= nu, nu *= 2``. The step size handed to the descent is ``1 / f``.
+    """
+
+    def init(self, y, f_info_struct):
+        return _DampingState(factor=jnp.array(1.0, y.dtype), nu=jnp.array(2.0, y.dtype))
+
+    def step(self, first_step, y, y_eval, f_info, f_eval_info, state):
+        diff = y_eval - y
+        jd = f_info.jac.mv(diff)
+        predicted = -(jnp.dot(f_info.residual, jd) + 0.5 * jnp.dot(jd, jd))
+        actual = f_info.as_min() - f_eval_info.as_min()
+        ok = predicted > 0
+        gain = actual / jnp.where(ok, predicted, 1.0)
+        accept = first_step | (ok & (gain > 0))
+        f_acc = state.factor * jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
+        factor = jnp.where(first_step, state.factor,
+                           jnp.where(accept, f_acc, state.factor * state.nu))  # fmt: skip
+        nu = jnp.where(accept, 2.0, 2.0 * state.nu)
+        return 1.0 / factor, accept, optx.RESULTS.successful, _DampingState(factor=factor, nu=nu)
+
+
+def _no_verbose(**kwargs):
+    del kwargs
+
+
+class BoundedLevenbergMarquardt(optx.AbstractGaussNewton):
+    """Levenberg-Marquardt with bounds and paper B's termination, as an optimistix solver.
+
+    Stops when ``S'(sigma) = |s|^2 < eps1`` or the next step ``|rho| < eps2``.
+    """
+
+    rtol: float
+    atol: float
+    norm: Callable
+    descent: BoundedDampedNewtonDescent
+    search: NielsenDamping
+    verbose: Callable
+    eps1: float = eqx.field(static=True)
+    eps2: float = eqx.field(static=True)
+
+    def __init__(self, lower, upper, *, mode: str = "project", eps1: float = 1e-14,
+                 eps2: float = 1e-9, tau: float = 1e-3):  # fmt: skip
+        self.rtol = 0.0
+        self.atol = 0.0
+        self.norm = optx.max_norm
+        self.descent = BoundedDampedNewtonDescent(jnp.asarray(lower), jnp.asarray(upper), mode, tau)
+        self.search = NielsenDamping()
+        self.verbose = _no_verbose
+        self.eps1 = float(eps1)
+        self.eps2 = float(eps2)
+
+    def terminate(self, fn, y, args, options, state, tags):
+        s_prime = jnp.sum(state.f_info.residual**2)
+        step = jnp.sqrt(jnp.sum((state.y_eval - y) ** 2))
+        done = jnp.invert(state.first_step) & ((s_prime < self.eps1) | (step < self.eps2))
+        return done, optx.RESULTS.successful
+
+
+def bounded_least_squares(
+    fn: Callable[[Array, Any], Array],
+    y0: Float[Array, " n"],
+    args: Any,
+    lower: Float[Array, " n"],
+    upper: Float[Array, " n"],
+    *,
+    bounds: str = "project",
+    eps1: float = 1e-14,
+    eps2: float = 1e-9,
+    max_steps: int = 100,
+    tau: float = 1e-3,
+) -> tuple[Float[Array, " n"], Int[Array, ""]]:
+    """Minimise |fn(y, args)|^2 subject to lower <= y <= upper with bounded LM.
+
+    Args:
+        fn: residual function.
+        y0: start (clipped into the bounds).
+        args: passed to ``fn``.
+        lower, upper: bounds (+-inf allowed; ``bounds="sin"`` treats infinite ones as free).
+        bounds: ``"project"``, ``"active_set"`` or ``"sin"``.
+        eps1, eps2, max_steps, tau: termination and damping (see :class:`SolverConfig`).
+
+    Returns:
+        (y, number of LM steps).
+    """
+    y0 = jnp.clip(y0, lower, upper)
+    if bounds == "sin":
+        finite = jnp.isfinite(lower) & jnp.isfinite(upper)
+        mid = jnp.where(finite, 0.5 * (lower + upper), 0.0)
+        half = jnp.where(finite, 0.5 * (upper - lower), 1.0)
+
+        def to_y(u):
+            return jnp.where(finite, mid + half * jnp.sin(u), u)
+
+        u0 = jnp.where(finite, jnp.arcsin(jnp.clip((y0 - mid) / half, -1.0, 1.0)), y0)
+        inf = jnp.full_like(y0, jnp.inf)
+        solver = BoundedLevenbergMarquardt(-inf, inf, mode="none", eps1=eps1, eps2=eps2, tau=tau)
+        sol = optx.least_squares(lambda u, a: fn(to_y(u), a), solver, u0, args,
+                                 max_steps=max_steps, throw=False)  # fmt: skip
+        return jnp.clip(to_y(sol.value), lower, upper), sol.stats["num_steps"]
+    solver = BoundedLevenbergMarquardt(lower, upper, mode=bounds, eps1=eps1, eps2=eps2, tau=tau)
+    sol = optx.least_squares(fn, solver, y0, args, max_steps=max_steps, throw=False)
+    return jnp.clip(sol.value, lower, upper), sol.stats["num_steps"]
+
+
+# ----------------------------------------------------------------------------- candidates
+
+
+def _candidate_values(kin: ArmKinematics, frame: ArmFrame) -> tuple[Array, Array]:
+    """(sigma_hat projected (Eq. 2), per-joint candidate values [n, 3] (Eqs. 3-5, clipped))."""
+    lo, hi = kin.lower, kin.upper
+    ref = jnp.clip(frame.reference, lo, hi)
+    prev = jnp.clip(frame.previous, lo, hi)
+    alpha = (frame.reference >= lo) & (frame.reference <= hi)  # Eq. 4
+    delta = jnp.where(alpha, ref - prev, 0.0)
+    values = jnp.clip(ref[:, None] + jnp.stack([-delta, jnp.zeros_like(delta), delta], -1),
+                      lo[:, None], hi[:, None])  # fmt: skip
+    return ref, values
+
+
+def candidate_digits(n: int) -> np.ndarray:
+    """int [3^n, n]: the candidate index table, joint 0 the most significant base-3 digit."""
+    return np.array(list(itertools.product(range(3), repeat=n)), dtype=np.int32).reshape(-1, n)
+
+
+def _grid_sum(terms: Array) -> Array:
+    """sum_i terms[i, c_i] over the 3^n grid (c_0 most significant), as a flat [3^n] array."""
+    n = terms.shape[0]
+    out = terms[0]
+    for i in range(1, n):
+        out = (out[:, None] + terms[i][None, :]).reshape(-1)
+    return out
+
+
+def _chain_segments(chain: KinematicTree):
+    """Per joint k: fixed transform F_k (4x4) from the previous joint's frame to joint k's frame
+    (before its motion), its axis, its type; and the TCP in the last joint's frame."""
+    segments = []
+    acc = jnp.eye(4, dtype=chain.origins.dtype)
+    for i in range(chain.num_frames):
+        acc = acc @ chain.origins[i]
+        if chain.joint_types[i] != "fixed":
+            segments.append((acc, chain.axes[i], chain.joint_types[i]))
+            acc = jnp.eye(4, dtype=chain.origins.dtype)
+    return segments, acc[:3, 3]
+
+
+def factored_candidate_tcps(kin: ArmKinematics, values: Float[Array, "n 3"]) -> Float[Array, "M 3"]:
+    """TCP of every candidate of the grid ``values`` (3 per joint), exactly, without 3^n FKs.
+
+    TCP(sigma) = M_1(s_1) ... M_n(s_n) p with M_k = F_k Rot(a_k, s_k); the point sets
+    X_n = {M_n(v) p}, X_k = {M_k(v) x : x in X_{k+1}} are built from the TCP backwards, so that
+    the grid costs 3 + 9 + ... + 3^n point transforms.
+    """
+    segments, tip = _chain_segments(kin.chain)
+    pts = tip[None, :]
+    for k in range(len(segments) - 1, -1, -1):
+        f, axis, kind = segments[k]
+        v = values[k]
+        if kind == "revolute":
+            rot = jax.vmap(lambda a: rotation_about_axis(axis, a))(v)  # (3, 3, 3)
+            local = jnp.einsum("cij,mj->cmi", rot, pts)
+        else:
+            local = pts[None, :, :] + v[:, None, None] * axis[None, None, :]
+        pts = (jnp.einsum("ij,cmj->cmi", f[:3, :3], local) + f[:3, 3]).reshape(-1, 3)
+    return pts
+
+
+def candidate_scores(
+    kin: ArmKinematics, frame: ArmFrame, tcp_weight: float = 1.0, method: str = "factored"
+) -> tuple[Float[Array, "M n"] | None, Float[Array, " M"], Float[Array, "n 3"], Float[Array, " n"]]:
+    """Eq. 6 score S(sigma^j) - |sigma_hat - sigma^j| of all 3^n candidates.
+
+    Returns:
+        (candidates [M, n] for ``method="vmap"`` else None, scores [M], per-joint values [n, 3],
+        projected reference).
+    """
+    ref, values = _candidate_values(kin, frame)
+    n = ref.shape[0]
+    if method == "vmap":
+        digits = jnp.asarray(candidate_digits(n))
+        cands = jnp.take_along_axis(values[None, :, :], digits[:, :, None], axis=2)[..., 0]
+        tcps = jax.vmap(lambda q: arm_tcp(kin, q))(cands)
+        s = jax.vmap(lambda q, p: similarity(q, ref, p, frame.target, kin.length, frame.weights,
+                                             tcp_weight))(cands, tcps)  # fmt: skip
+        dist = jnp.sqrt(jnp.sum((ref[None, :] - cands) ** 2, axis=-1))
+        return cands, s - dist, values, ref
+    tcps = factored_candidate_tcps(kin, values)
+    d = values - ref[:, None]  # [n, 3]
+    joint = _grid_sum(frame.weights[:, None] * d * d) / (n * math.pi**2)
+    dp = tcps - frame.target[None, :]
+    tcp = tcp_weight * jnp.sum(dp * dp, axis=-1) / (3.0 * (2.0 * kin.length) ** 2)
+    dist = jnp.sqrt(_grid_sum(d * d))
+    return None, 2.0 - joint - tcp - dist, values, ref
+
+
+def initial_estimate(
+    kin: ArmKinematics, frame: ArmFrame, tcp_weight: float = 1.0, method: str = "factored",
+    extra: Float[Array, " n"] | None = None,
+) -> Float[Array, " n"]:  # fmt: skip
+    """sigma_init of Eq. 6 (``method="none"``: the projected reference).
+
+    ``extra``, when given (the previous frame's solution online), competes with the candidates
+    under the same score.
+    """
+    if method == "none":
+        best = jnp.clip(frame.reference, kin.lower, kin.upper)
+    else:
+        cands, scores, values, ref = candidate_scores(kin, frame, tcp_weight, method)
+        j = jnp.argmax(scores)
+        if cands is not None:
+            best = cands[j]
+        else:
+            n = values.shape[0]
+            digits = (j // (3 ** jnp.arange(n - 1, -1, -1))) % 3
+            best = jnp.take_along_axis(values, digits[:, None], axis=1)[:, 0]
+    if extra is None:
+        return best
+    ref = jnp.clip(frame.reference, kin.lower, kin.upper)
+
+    def score(q):
+        s = similarity(q, ref, arm_tcp(kin, q), frame.target, kin.length, frame.weights, tcp_weight)
+        return s - jnp.sqrt(jnp.sum((ref - q) ** 2))
+
+    extra = jnp.clip(extra, kin.lower, kin.upper)
+    return jnp.where(score(extra) > score(best), extra, best)
+
+
+# ----------------------------------------------------------------------------- the solve
+
+
+def _pure_position(kin: ArmKinematics, target: Array, start: Array, config: SolverConfig) -> Array:
+    zero = jnp.zeros_like(start)
+    args = (kin, start, target, zero, 1.0)
+    q, _ = bounded_least_squares(_arm_residuals, start, args, kin.lower, kin.upper,
+                                 bounds="active_set", eps1=config.eps1, eps2=config.eps2,
+                                 max_steps=config.max_steps, tau=config.damping_tau)  # fmt: skip
+    return jnp.sqrt(jnp.sum((arm_tcp(kin, q) - target) ** 2))
+
+
+def reachable(kin: ArmKinematics, target: Array, start: Array, error: Array, config: SolverConfig) -> Array:
+    """Whether ``target`` is within ``reach_tolerance`` of a bounded configuration (see module)."""
+    tol = config.reach_tolerance
+    if not config.check_reachability:
+        return error <= tol
+    return jax.lax.cond(error <= tol, lambda: jnp.array(True),
+                        lambda: _pure_position(kin, target, start, config) <= tol)  # fmt: skip
+
+
+def solve_arm(
+    config: SolverConfig, kin: ArmKinematics, frame: ArmFrame, warm: Float[Array, " n"] | None = None
+) -> ArmSolution:
+    """Paper B, Sec. V for one arm and frame: Eq. 2-6 initial estimate, then bounded LM (Eq. 7-12).
+
+    Args:
+        config: solver settings.
+        kin: the arm.
+        frame: reference, previous reference, target, weights.
+        warm: previous solution (online), scored with the candidates when ``config.warm_start``.
+
+    Returns:
+        The :class:`ArmSolution`.
+    """
+    extra = warm if (warm is not None and config.warm_start) else None
+    init = initial_estimate(kin, frame, config.tcp_weight, config.candidates, extra)
+    ref = jnp.clip(frame.reference, kin.lower, kin.upper)
+    args = (kin, ref, frame.target, frame.weights, config.tcp_weight)
+    q, steps = bounded_least_squares(_arm_residuals, init, args, kin.lower, kin.upper,
+                                     bounds=config.bounds, eps1=config.eps1, eps2=config.eps2,
+                                     max_steps=config.max_steps, tau=config.damping_tau)  # fmt: skip
+    tcp = arm_tcp(kin, q)
+    err = jnp.sqrt(jnp.sum((tcp - frame.target) ** 2))
+    r = _arm_residuals(q, args)
+    return ArmSolution(q=q, tcp=tcp, tcp_error=err, objective=jnp.sum(r * r), initial=init,
+                       num_steps=steps, reachable=reachable(kin, frame.target, q, err, config))  # fmt: skip
+
+
+def stackable(kins: tuple[ArmKinematics, ...]) -> bool:
+    """Whether arms share one chain structure (so that :func:`solve_arms` can vmap over them)."""
+    defs = {jax.tree_util.tree_structure(k) for k in kins}
+    shapes = {tuple(x.shape for x in jax.tree_util.tree_leaves(k)) for k in kins}
+    return len(defs) == 1 and len(shapes) == 1
+
+
+def solve_arms(
+    config: SolverConfig,
+    kins: tuple[ArmKinematics, ...],
+    frames: tuple[ArmFrame, ...],
+    warm: tuple[Array, ...] | None = None,
+) -> tuple[ArmSolution, ...]:
+    """:func:`solve_arm` for every arm of one frame (vmapped over the arms when stackable)."""
+    if len(kins) > 1 and stackable(kins):
+        stack = lambda xs: jax.tree.map(lambda *a: jnp.stack(a), *xs)  # noqa: E731
+        k, f = stack(kins), stack(frames)
+        if warm is None:
+            sol = jax.vmap(lambda kk, ff: solve_arm(config, kk, ff))(k, f)
+        else:
+            sol = jax.vmap(lambda kk, ff, ww: solve_arm(config, kk, ff, ww))(k, f, jnp.stack(warm))
+        return tuple(jax.tree.map(lambda x: x[i], sol) for i in range(len(kins)))
+    if warm is None:
+        return tuple(solve_arm(config, k, f) for k, f in zip(kins, frames))
+    return tuple(solve_arm(config, k, f, w) for k, f, w in zip(kins, frames, warm))
