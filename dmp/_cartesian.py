@@ -260,7 +260,17 @@ def rollout_orientation(
     start_angular_velocity: Float[ArrayLike, " 3"] | None = None,
     integrator: str = "rk4",
 ) -> tuple[Float[Array, "T 4"], Float[Array, "T 3"], Float[Array, "T 3"]]:
-    """Integrate the orientation system alone.
+    """Integrate the orientation system alone (see the module docstring).
+
+    Args:
+        cdmp: the Cartesian primitive.
+        start_orientation: start ``q0`` (default: demonstrated); normalised.
+        goal_orientation: goal ``g_o`` (default: demonstrated); normalised.
+        tau: duration (s) (default: demonstrated).
+        num_steps: number of samples including ``t = 0``.
+        dt: sample interval (default ``tau / (num_steps - 1)``).
+        start_angular_velocity: initial space-frame ``omega`` (rad/s, default 0).
+        integrator: ``"rk4"`` (RKMK4) or ``"euler"`` (Ude et al. 2014).
 
     Returns:
         ``(orientations, angular_velocities, angular_accelerations)`` at ``t_k = k dt``.

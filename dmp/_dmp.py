@@ -4,30 +4,31 @@ Equations (per DoF; ``y`` position, ``z = tau * dy/dt`` scaled velocity, ``x`` p
 
     canonical system      tau * dx/dt = -alpha_x * x,            x(t) = exp(-alpha_x * t / tau)
     basis functions       psi_i(x) = exp(-h_i (x - c_i)^2),       phi_i = psi_i / sum_j psi_j
-    forcing term          f(x) = x * sum_i phi_i(x) w_i            (Ijspeert 2013, eq. 2.3)
+    forcing term          f(x) = x * sum_i phi_i(x) w_i
     transformation        tau * dz/dt = alpha_z (beta_z (g - y) - z) - s_h K (g - y0) x
                                         + M(y0, g) f(x) + C(y, z)
-                          tau * dy/dt = z                          (eq. 2.1, 2.2)
+                          tau * dy/dt = z                  (Ijspeert et al. 2013, Sec. 2.1)
 
 with ``K = alpha_z * beta_z``. The weights ``w`` are stored in the units of ``y`` for the
 demonstration itself, so that ``M = I`` (and ``s_h = 0``) reproduces the demonstration; the goal
 scaling variant decides how ``M`` (a D x D matrix) and ``s_h`` change with a new start ``y0'`` and
 goal ``g'``. With ``u = g - y0`` the demonstrated and ``u' = g' - y0'`` the new displacement:
 
-* ``"original"`` (Ijspeert 2013, eq. 2.2): ``M = diag(u' / u)``, ``s_h = 0``. The forcing term of
-  every DoF is multiplied by that DoF's own amplitude ratio. Exact for movements that are
-  scaled copies per axis, but an axis with a small demonstrated displacement (20 mm) multiplies
-  everything that axis did by ``u'_d / u_d`` (15 for 0.3 m, a 2.2 m excursion from a 150 mm
-  bump), and a sign change of ``u'_d`` mirrors the shape. ``u_d`` is floored at ``eps``
-  (keeping its sign) only so that nothing divides by zero; implemented as
-  ``M = diag(1 + (u' - u) / u)``, which is the identity for the demonstration itself.
+* ``"original"`` (Ijspeert et al. 2013, forcing term scaled by ``g - y0``): ``M = diag(u' / u)``,
+  ``s_h = 0``. The forcing term of every DoF is multiplied by that DoF's own amplitude ratio.
+  Exact for movements that are scaled copies per axis, but an axis with a small demonstrated
+  displacement multiplies everything that axis did by ``u'_d / u_d``: 20 mm demonstrated and
+  0.32 m asked gives 16, so a 150 mm bump becomes 2.4 m; a sign change of ``u'_d`` mirrors the
+  shape. ``u_d`` is floored at ``eps`` (keeping its sign) only so that nothing divides by zero;
+  implemented as ``M = diag(1 + (u' - u) / u)``, the identity for the demonstration itself.
 * ``"hoffmann"`` (Hoffmann et al. 2009; Pastor et al. 2009):
   ``tau dz/dt = K (g - y) - alpha_z z - K (g - y0) x + K f(x)``, i.e. ``M = I`` and ``s_h = 1``
   (we absorb ``K`` into ``f``). The forcing term does not depend on the goal at all: no
   excursions for any goal, invariant under rotations and sign changes, but the part of the
   forcing term that shaped the demonstrated approach (e.g. a minimum-jerk timing law) is not
   scaled with the new displacement, so far goals are approached along the spring's own profile
-  behind a goal that moves as ``g - (g - y0) x`` and arrive late (by ~``x(tau)``).
+  behind a goal that moves as ``g - (g - y0) x``, and arrive late (in the benchmark protocol,
+  7 to 13 mm short at ``t = tau`` for goals 0.3 m away).
 * ``"scaled"`` (default; our formula for the deliverable's "appropriate scaling of the nonlinear
   part", which the report does not spell out):
 
@@ -177,7 +178,7 @@ def basis_centers_and_widths(
 
 
 def phase(t: ArrayLike, tau: ArrayLike, alpha_x: float = DEFAULT_ALPHA_X) -> Array:
-    """Closed-form canonical system ``x(t) = exp(-alpha_x t / tau)`` (Ijspeert 2013, eq. 2.2)."""
+    """Closed-form canonical system ``x(t) = exp(-alpha_x t / tau)`` (Ijspeert et al. 2013)."""
     return jnp.exp(-alpha_x * jnp.asarray(t) / tau)
 
 
@@ -273,7 +274,7 @@ def forcing_targets(
     beta_z: float,
     alpha_x: float,
 ) -> tuple[Float[Array, " T"], Float[Array, "T D"]]:
-    """Phase and target forcing term of a demonstration (Ijspeert 2013, eq. 2.9).
+    """Phase and target forcing term of a demonstration (Ijspeert et al. 2013).
 
     ``f_target = tau^2 ydd - alpha_z (beta_z (g - y) - tau yd) [+ K (g - y0) x for hoffmann]``.
     ``variant`` may also be the Hoffmann coefficient itself (0 or 1, possibly traced).
@@ -310,7 +311,7 @@ def fit_weights(
         widths: basis widths ``h_i``.
         method: ``"lstsq"``: batch (ridge) least squares over all samples jointly;
             ``"lwr"``: locally weighted regression, one weighted fit per basis function,
-            ``w_i = sum_t psi_i x f / sum_t psi_i x^2`` (Ijspeert 2013, eq. 2.14).
+            ``w_i = sum_t psi_i x f / sum_t psi_i x^2`` (Ijspeert et al. 2013).
         sample_weights: quadrature weights per sample (default: all 1).
         regularization: ridge coefficient added to the unit diagonal of the column-scaled
             normal matrix.

@@ -10,8 +10,8 @@ as a DMP whose reference start/goal are the predicted ones (so no goal scaling i
   weights ``a_j = exp(-1/2 |(q_j - q) / h|^2)``; the prediction is ``b_0``;
 * Gaussian process regression with a squared-exponential kernel and an explicit mean
   (``"linear"``: basis ``[1, q]``, ``"constant"``: ``[1]``, or ``"zero"``), the predictive mean
-  of Rasmussen & Williams (2006), Eq. 2.41 (vague prior on the mean coefficients); the
-  hyperparameters can be fitted by maximising the marginal likelihood (Eq. 2.45).
+  of Rasmussen & Williams (2006), Sec. 2.7 (vague prior on the mean coefficients); the
+  hyperparameters can be fitted by maximising the marginal likelihood (same section).
 
 References:
     A. Ude, A. Gams, T. Asfour, J. Morimoto, "Task-specific generalization of discrete and
@@ -283,7 +283,7 @@ def generalize_gpr(
     hyperparameters: GPRHyperparameters | None = None,
     mean: str = "linear",
 ) -> DMP:
-    """DMP parameters for ``query`` as the GP predictive mean (R&W Eq. 2.41).
+    """DMP parameters for ``query`` as the GP predictive mean (R&W Sec. 2.7).
 
     ``theta(q*) = h(q*)^T b + k(q*)^T K^-1 (Y - H^T b)`` with ``b = (H K^-1 H^T)^-1 H K^-1 Y``.
 
@@ -327,7 +327,7 @@ def _standardized_outputs(lib: MovementLibrary, mean: str) -> Array:
 def gpr_log_marginal_likelihood(
     hp: GPRHyperparameters, lib: MovementLibrary, *, mean: str = "linear"
 ) -> Float[Array, ""]:
-    """Log marginal likelihood (R&W Eq. 2.45), summed over the standardised output columns.
+    """Log marginal likelihood (R&W Sec. 2.7), summed over the standardised output columns.
 
     Constant columns (e.g. a start shared by all examples) contribute nothing.
     """

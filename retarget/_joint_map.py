@@ -76,6 +76,7 @@ from kinematics import (
     tree_from_urdf,
 )
 
+from ._chain import SerialChain
 from ._decompose import check_group_axes, group_angles
 
 _TOP_KEYS = {"name", "robot", "description", "model", "urdf", "mmm_to_robot_axes", "joints",
@@ -307,6 +308,8 @@ class ArmChain(eqx.Module):
 
     chain: KinematicTree
     """Frames from the arm base (root, identity) to the TCP only; joints in arm order."""
+    serial: SerialChain
+    """The same chain folded for the solver (:class:`retarget._chain.SerialChain`)."""
     lower: Float[Array, " n"]
     upper: Float[Array, " n"]
     velocity_limits: Float[Array, " n"]
@@ -427,7 +430,7 @@ def _arm_chain(tree: KinematicTree, q_ref: np.ndarray, entry: ArmEntry, axes: np
     base_pose = poses[tree.frame_index(base)]
     shoulder_local = base_pose[:3, :3].T @ (pos["shoulder"] - base_pose[:3, 3])
     return ArmChain(
-        chain=chain,
+        chain=chain, serial=SerialChain.from_tree(chain, "tcp"),
         lower=tree.lower[np.array(idx)], upper=tree.upper[np.array(idx)],
         velocity_limits=tree.velocity_limits[np.array(idx)],
         reference=jnp.asarray(q_ref[np.array(idx)], dtype=dtype),

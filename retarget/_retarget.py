@@ -191,7 +191,7 @@ def retarget_problem(
 
 def arm_kinematics(robot: RobotModel) -> tuple[ArmKinematics, ...]:
     """The per-arm solve data of a robot."""
-    return tuple(ArmKinematics(a.chain, a.lower, a.upper, a.length) for a in robot.arms)
+    return tuple(ArmKinematics(a.serial, a.lower, a.upper, a.length) for a in robot.arms)
 
 
 def _arm_solver(method: str):

@@ -38,15 +38,16 @@ import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-import equinox as eqx
 import itertools
+
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
-from kinematics import KinematicTree, frame_positions, rotation_about_axis
+from ._chain import SerialChain, chain_tcp, grid_tcps
 
 from ._similarity import residuals, similarity
 
@@ -105,7 +106,7 @@ class SolverConfig(eqx.Module):
 class ArmKinematics(eqx.Module):
     """What the per-arm solve needs: the chain (base -> TCP), bounds, arm length."""
 
-    chain: KinematicTree
+    chain: SerialChain
     lower: Float[Array, " n"]
     upper: Float[Array, " n"]
     length: Float[Array, ""]
@@ -145,7 +146,7 @@ class ArmSolution(NamedTuple):
 
 def arm_tcp(kin: ArmKinematics, q: Float[Array, " n"]) -> Float[Array, " 3"]:
     """TCP position of an arm chain in its base frame."""
-    return frame_positions(kin.chain, q, ("tcp",))[..., 0, :]
+    return chain_tcp(kin.chain, q)
 
 
 def _arm_residuals(q, args):
@@ -350,38 +351,10 @@ def _grid_sum(terms: Array) -> Array:
     return out
 
 
-def _chain_segments(chain: KinematicTree):
-    """Per joint k: fixed transform F_k (4x4) from the previous joint's frame to joint k's frame
-    (before its motion), its axis, its type; and the TCP in the last joint's frame."""
-    segments = []
-    acc = jnp.eye(4, dtype=chain.origins.dtype)
-    for i in range(chain.num_frames):
-        acc = acc @ chain.origins[i]
-        if chain.joint_types[i] != "fixed":
-            segments.append((acc, chain.axes[i], chain.joint_types[i]))
-            acc = jnp.eye(4, dtype=chain.origins.dtype)
-    return segments, acc[:3, 3]
-
-
 def factored_candidate_tcps(kin: ArmKinematics, values: Float[Array, "n 3"]) -> Float[Array, "M 3"]:
-    """TCP of every candidate of the grid ``values`` (3 per joint), exactly, without 3^n FKs.
-
-    TCP(sigma) = M_1(s_1) ... M_n(s_n) p with M_k = F_k Rot(a_k, s_k); the point sets
-    X_n = {M_n(v) p}, X_k = {M_k(v) x : x in X_{k+1}} are built from the TCP backwards, so that
-    the grid costs 3 + 9 + ... + 3^n point transforms.
-    """
-    segments, tip = _chain_segments(kin.chain)
-    pts = tip[None, :]
-    for k in range(len(segments) - 1, -1, -1):
-        f, axis, kind = segments[k]
-        v = values[k]
-        if kind == "revolute":
-            rot = jax.vmap(lambda a: rotation_about_axis(axis, a))(v)  # (3, 3, 3)
-            local = jnp.einsum("cij,mj->cmi", rot, pts)
-        else:
-            local = pts[None, :, :] + v[:, None, None] * axis[None, None, :]
-        pts = (jnp.einsum("ij,cmj->cmi", f[:3, :3], local) + f[:3, 3]).reshape(-1, 3)
-    return pts
+    """TCP of every candidate of the grid ``values`` (3 per joint), exactly, without 3^n FKs
+    (:func:`retarget._chain.grid_tcps`)."""
+    return grid_tcps(kin.chain, values)
 
 
 def candidate_scores(

@@ -462,9 +462,14 @@ def detect_candidates(params: BlobParams, obs: ImageFeatures) -> BlobCandidates:
 
 
 def _fits(params, cand: BlobCandidates, b: int | Array) -> Array:
+    """Candidates whose metric radius fits blob ``b``: within ``[R_b / t, R_b t]`` and closer
+    (in log scale) to ``R_b`` than to the other kind's radius (head against hands)."""
     R = params.radius[b]
+    other = jnp.where(b == HEAD, params.radius[LEFT_HAND], params.radius[HEAD])
     t = params.size_tolerance
-    return cand.valid & (cand.radius > R / t) & (cand.radius < R * t)
+    r = jnp.maximum(cand.radius, 1e-6)
+    closer = jnp.abs(jnp.log(r / R)) < jnp.abs(jnp.log(r / other))
+    return cand.valid & (r > R / t) & (r < R * t) & closer
 
 
 def _assign(params: BlobParams, cand: BlobCandidates) -> tuple[Array, Array]:

@@ -37,13 +37,31 @@ class Room(NamedTuple):
     """(x0, x1, y0, y1, height, rgb, label_rgb) per box."""
 
 
-_WALL_COLOURS = [(214, 208, 196), (190, 200, 210), (200, 212, 190), (225, 225, 228), (170, 176, 186)]
-_SATURATED = [(220, 30, 30), (30, 150, 40), (30, 60, 200), (240, 200, 20), (120, 30, 160),
-              (20, 170, 190), (240, 120, 10), (10, 10, 10), (250, 250, 250), (200, 20, 120)]  # fmt: skip
+_WALL_COLOURS = [
+    (214, 208, 196),
+    (190, 200, 210),
+    (200, 212, 190),
+    (225, 225, 228),
+    (170, 176, 186),
+]
+_SATURATED = [
+    (220, 30, 30),
+    (30, 150, 40),
+    (30, 60, 200),
+    (240, 200, 20),
+    (120, 30, 160),
+    (20, 170, 190),
+    (240, 120, 10),
+    (10, 10, 10),
+    (250, 250, 250),
+    (200, 20, 120),
+]
 
 
 def _rand_colour(rng, palette=_SATURATED, jitter=20):
-    c = np.asarray(palette[int(rng.integers(len(palette)))], float) + rng.uniform(-jitter, jitter, 3)
+    c = np.asarray(palette[int(rng.integers(len(palette)))], float) + rng.uniform(
+        -jitter, jitter, 3
+    )
     return tuple(int(v) for v in np.clip(c, 0, 255))
 
 
@@ -61,7 +79,14 @@ def _poster(img, rng, x0, y0, x1, y1):
     elif kind == 1:  # circles
         for _ in range(int(rng.integers(2, 6))):
             c = (int(rng.integers(x0, x1)), int(rng.integers(y0, y1)))
-            cv2.circle(img, c, int(rng.integers(5, max(6, min(w, h) // 3))), _rand_colour(rng), -1, cv2.LINE_AA)
+            cv2.circle(
+                img,
+                c,
+                int(rng.integers(5, max(6, min(w, h) // 3))),
+                _rand_colour(rng),
+                -1,
+                cv2.LINE_AA,
+            )
     elif kind == 2:  # checkerboard
         n = int(rng.integers(4, 9))
         cs = max(2, min(w, h) // n)
@@ -73,11 +98,18 @@ def _poster(img, rng, x0, y0, x1, y1):
         for k in range(int(rng.integers(4, 10))):
             yy = y0 + 8 + k * max(6, h // 12)
             if yy < y1 - 4:
-                cv2.line(img, (x0 + 6, yy), (x0 + 6 + int(rng.uniform(0.3, 0.9) * (w - 12)), yy), (25, 25, 25), 2)
+                cv2.line(
+                    img,
+                    (x0 + 6, yy),
+                    (x0 + 6 + int(rng.uniform(0.3, 0.9) * (w - 12)), yy),
+                    (25, 25, 25),
+                    2,
+                )
 
 
-def make_room(rng: np.random.Generator, *, distance: float, distractors: bool,
-              skin_rgb=(224, 172, 140)) -> Room:  # fmt: skip
+def make_room(
+    rng: np.random.Generator, *, distance: float, distractors: bool, skin_rgb=(224, 172, 140)
+) -> Room:
     """Draw the room's textures and boxes (deterministic for a given ``rng`` state)."""
     ppm = 120.0
     wall_distance = float(rng.uniform(1.5, 2.5))
@@ -95,7 +127,11 @@ def make_room(rng: np.random.Generator, *, distance: float, distractors: bool,
     cv2.line(wall, px(-half_w, 0.95), px(half_w, 0.95), (120, 110, 100), 3)
     # door, window, bookshelf, whiteboard, posters at random places
     door_x = float(rng.uniform(-2.4, -1.2)) * (1 if rng.random() < 0.5 else -1)
-    door_col = (150, 105, 60) if distractors else _rand_colour(rng, [(90, 110, 140), (80, 80, 85), (140, 40, 40)])
+    door_col = (
+        (150, 105, 60)
+        if distractors
+        else _rand_colour(rng, [(90, 110, 140), (80, 80, 85), (140, 40, 40)])
+    )
     cv2.rectangle(wall, px(door_x - 0.5, 2.1), px(door_x + 0.5, 0.0), (40, 40, 40), -1)
     cv2.rectangle(wall, px(door_x - 0.45, 2.05), px(door_x + 0.45, 0.0), door_col, -1)
     cv2.circle(wall, px(door_x + 0.35, 1.0), 6, (200, 200, 200), -1, cv2.LINE_AA)
@@ -121,8 +157,17 @@ def make_room(rng: np.random.Generator, *, distance: float, distractors: bool,
     cv2.rectangle(wall, px(wb - 0.8, 2.05), px(wb + 0.8, 1.15), (245, 245, 245), -1)
     cv2.rectangle(wall, px(wb - 0.8, 2.05), px(wb + 0.8, 1.15), (120, 120, 120), 4)
     for _ in range(6):
-        pts = [px(wb + float(rng.uniform(-0.7, 0.7)), float(rng.uniform(1.25, 1.95))) for _ in range(3)]
-        cv2.polylines(wall, [np.array(pts, np.int32)], False, _rand_colour(rng, [(20, 20, 160), (160, 20, 20), (20, 20, 20)]), 2, cv2.LINE_AA)
+        pts = [
+            px(wb + float(rng.uniform(-0.7, 0.7)), float(rng.uniform(1.25, 1.95))) for _ in range(3)
+        ]
+        cv2.polylines(
+            wall,
+            [np.array(pts, np.int32)],
+            False,
+            _rand_colour(rng, [(20, 20, 160), (160, 20, 20), (20, 20, 20)]),
+            2,
+            cv2.LINE_AA,
+        )
     for _ in range(int(rng.integers(7, 12))):
         cx, cz = float(rng.uniform(-half_w + 0.5, half_w - 0.5)), float(rng.uniform(1.0, 3.2))
         w, h = float(rng.uniform(0.25, 0.8)), float(rng.uniform(0.25, 0.9))
@@ -132,8 +177,21 @@ def make_room(rng: np.random.Generator, *, distance: float, distractors: bool,
         skin = np.asarray(skin_rgb, float)
         for _ in range(3):  # face-sized skin ellipses on posters
             cx, cz = float(rng.uniform(-2.5, 2.5)), float(rng.uniform(1.1, 2.6))
-            col = tuple(int(v) for v in np.clip(skin * rng.uniform(0.85, 1.1) + rng.uniform(-10, 10, 3), 0, 255))
-            cv2.ellipse(wall, px(cx, cz), (int(0.09 * ppm), int(0.12 * ppm)), 0, 0, 360, col, -1, cv2.LINE_AA)
+            col = tuple(
+                int(v)
+                for v in np.clip(skin * rng.uniform(0.85, 1.1) + rng.uniform(-10, 10, 3), 0, 255)
+            )
+            cv2.ellipse(
+                wall,
+                px(cx, cz),
+                (int(0.09 * ppm), int(0.12 * ppm)),
+                0,
+                0,
+                360,
+                col,
+                -1,
+                cv2.LINE_AA,
+            )
         for _ in range(4):  # hand-sized patches
             cx, cz = float(rng.uniform(-2.5, 2.5)), float(rng.uniform(0.6, 2.4))
             col = tuple(int(v) for v in np.clip(skin * rng.uniform(0.85, 1.1), 0, 255))
@@ -141,7 +199,10 @@ def make_room(rng: np.random.Generator, *, distance: float, distractors: bool,
 
     floor_depth = 9.0
     floor = np.zeros((int(floor_depth * ppm), wall.shape[1], 3), np.uint8)
-    fbase = np.asarray(_rand_colour(rng, [(120, 120, 125), (150, 120, 90), (90, 95, 110), (170, 165, 150)], 10), float)
+    fbase = np.asarray(
+        _rand_colour(rng, [(120, 120, 125), (150, 120, 90), (90, 95, 110), (170, 165, 150)], 10),
+        float,
+    )
     floor[:] = fbase.astype(np.uint8)
     noise = rng.normal(0.0, 6.0, floor.shape[:2])[..., None]
     floor[:] = np.clip(floor.astype(float) + noise, 0, 255).astype(np.uint8)
@@ -160,7 +221,11 @@ def make_room(rng: np.random.Generator, *, distance: float, distractors: bool,
     for _ in range(int(rng.integers(2, 5))):
         side = 1.0 if rng.random() < 0.5 else -1.0
         x = side * float(rng.uniform(1.1, 2.6))
-        w, dpt, h = float(rng.uniform(0.3, 0.7)), float(rng.uniform(0.3, 0.5)), float(rng.uniform(0.3, 1.0))
+        w, dpt, h = (
+            float(rng.uniform(0.3, 0.7)),
+            float(rng.uniform(0.3, 0.5)),
+            float(rng.uniform(0.3, 1.0)),
+        )
         y1 = -float(rng.uniform(min(0.9, wall_distance - dpt - 0.05), wall_distance - dpt - 0.05))
         col = _rand_colour(rng)
         lab = _rand_colour(rng)
@@ -184,13 +249,27 @@ def render_room(view: View, room: Room) -> np.ndarray:
     img = np.zeros((view.height, view.width, 3), np.uint8)
     img[:] = (128, 128, 128)
     hw = room.wall_half_width
-    hf = _plane_homography(view, np.array([-hw, -room.wall_distance, 0.0]), np.array([1.0, 0, 0]),
-                           np.array([0, 1.0, 0]), room.ppm)  # fmt: skip
-    floor = cv2.warpPerspective(room.floor, hf, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    hf = _plane_homography(
+        view,
+        np.array([-hw, -room.wall_distance, 0.0]),
+        np.array([1.0, 0, 0]),
+        np.array([0, 1.0, 0]),
+        room.ppm,
+    )
+    floor = cv2.warpPerspective(
+        room.floor, hf, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
     img[:] = floor
-    hwall = _plane_homography(view, np.array([-hw, -room.wall_distance, room.wall_top]),
-                              np.array([1.0, 0, 0]), np.array([0, 0, -1.0]), room.ppm)  # fmt: skip
-    wall = cv2.warpPerspective(room.wall, hwall, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    hwall = _plane_homography(
+        view,
+        np.array([-hw, -room.wall_distance, room.wall_top]),
+        np.array([1.0, 0, 0]),
+        np.array([0, 0, -1.0]),
+        room.ppm,
+    )
+    wall = cv2.warpPerspective(
+        room.wall, hwall, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
     # the wall covers what lies above its bottom edge (the floor line), the floor what lies below
     xs = np.array([-hw, hw])
     ends = np.stack([xs, np.full(2, -room.wall_distance), np.zeros(2)], -1) @ view.R.T + view.t
@@ -212,12 +291,24 @@ def render_room(view: View, room: Room) -> np.ndarray:
             faces.append(([(x0, y0, 0), (x0, y1, 0), (x0, y1, h), (x0, y0, h)], 0.75))
         for pts, shade in faces:
             p = np.asarray(pts, float) @ view.R.T + view.t
-            uv = np.stack([view.fx * p[:, 0] / p[:, 2] + view.cx, view.fy * p[:, 1] / p[:, 2] + view.cy], -1)
+            uv = np.stack(
+                [view.fx * p[:, 0] / p[:, 2] + view.cx, view.fy * p[:, 1] / p[:, 2] + view.cy], -1
+            )
             colour = tuple(int(v) for v in np.clip(c * shade, 0, 255))
             cv2.fillConvexPoly(img, np.rint(uv * 16).astype(np.int32), colour, cv2.LINE_AA, 4)
         # a label on the front face
         lx0, lx1 = x0 + 0.3 * (x1 - x0), x0 + 0.7 * (x1 - x0)
-        p = np.array([(lx0, y1, 0.3 * h), (lx1, y1, 0.3 * h), (lx1, y1, 0.7 * h), (lx0, y1, 0.7 * h)]) @ view.R.T + view.t
-        uv = np.stack([view.fx * p[:, 0] / p[:, 2] + view.cx, view.fy * p[:, 1] / p[:, 2] + view.cy], -1)
-        cv2.fillConvexPoly(img, np.rint(uv * 16).astype(np.int32), tuple(int(v) for v in lab), cv2.LINE_AA, 4)
+        p = (
+            np.array(
+                [(lx0, y1, 0.3 * h), (lx1, y1, 0.3 * h), (lx1, y1, 0.7 * h), (lx0, y1, 0.7 * h)]
+            )
+            @ view.R.T
+            + view.t
+        )
+        uv = np.stack(
+            [view.fx * p[:, 0] / p[:, 2] + view.cx, view.fy * p[:, 1] / p[:, 2] + view.cy], -1
+        )
+        cv2.fillConvexPoly(
+            img, np.rint(uv * 16).astype(np.int32), tuple(int(v) for v in lab), cv2.LINE_AA, 4
+        )
     return img

@@ -37,26 +37,60 @@ import kinematics as kin
 
 from ._motions import SHOULDER_HEIGHT, clavicle_pivot, girdle_angles, shoulder_girdle
 
+
 # ----------------------------------------------------------------------------- parts, materials
 
 PARTS: tuple[str, ...] = (
-    "background", "head", "hair", "neck", "torso", "trousers",
-    "l_upper_arm", "l_forearm", "l_hand", "r_upper_arm", "r_forearm", "r_hand",
-    "l_upper_arm_skin", "l_forearm_skin", "r_upper_arm_skin", "r_forearm_skin",
-    "l_leg", "r_leg", "l_shoe", "r_shoe",
-)  # fmt: skip
+    "background",
+    "head",
+    "hair",
+    "neck",
+    "torso",
+    "trousers",
+    "l_upper_arm",
+    "l_forearm",
+    "l_hand",
+    "r_upper_arm",
+    "r_forearm",
+    "r_hand",
+    "l_upper_arm_skin",
+    "l_forearm_skin",
+    "r_upper_arm_skin",
+    "r_forearm_skin",
+    "l_leg",
+    "r_leg",
+    "l_shoe",
+    "r_shoe",
+)
 """Labels of the rendered label image (index = label value); sleeves are ``*_upper_arm`` and
 ``*_forearm``, bare arm skin ``*_skin``."""
 PART = MappingProxyType({name: k for k, name in enumerate(PARTS)})
 
 MATERIALS: tuple[str, ...] = ("background", "skin", "shirt", "hair", "trousers", "shoes")
-PART_MATERIAL: Mapping[str, str] = MappingProxyType({
-    "background": "background", "head": "skin", "hair": "hair", "neck": "skin", "torso": "shirt",
-    "trousers": "trousers", "l_upper_arm": "shirt", "l_forearm": "shirt", "l_hand": "skin",
-    "r_upper_arm": "shirt", "r_forearm": "shirt", "r_hand": "skin", "l_upper_arm_skin": "skin",
-    "l_forearm_skin": "skin", "r_upper_arm_skin": "skin", "r_forearm_skin": "skin",
-    "l_leg": "trousers", "r_leg": "trousers", "l_shoe": "shoes", "r_shoe": "shoes",
-})  # fmt: skip
+PART_MATERIAL: Mapping[str, str] = MappingProxyType(
+    {
+        "background": "background",
+        "head": "skin",
+        "hair": "hair",
+        "neck": "skin",
+        "torso": "shirt",
+        "trousers": "trousers",
+        "l_upper_arm": "shirt",
+        "l_forearm": "shirt",
+        "l_hand": "skin",
+        "r_upper_arm": "shirt",
+        "r_forearm": "shirt",
+        "r_hand": "skin",
+        "l_upper_arm_skin": "skin",
+        "l_forearm_skin": "skin",
+        "r_upper_arm_skin": "skin",
+        "r_forearm_skin": "skin",
+        "l_leg": "trousers",
+        "r_leg": "trousers",
+        "l_shoe": "shoes",
+        "r_shoe": "shoes",
+    }
+)
 """Material of each part."""
 
 
@@ -95,13 +129,19 @@ class MismatchSpec(NamedTuple):
     """Hand semi-axes across the forearm relative to the hand radius."""
 
 
-MISMATCH_LEVELS: Mapping[str, MismatchSpec] = MappingProxyType({
-    "none": MismatchSpec(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, (1.0, 1.0), 1.0, 1.0),
-    "mild": MismatchSpec(0.03, 0.06, 3.0, 1.5, 0.09, 0.15, 0.006, 0.3, 0.04, 0.006, (1.1, 1.2),
-                         1.2, 0.95),
-    "strong": MismatchSpec(0.06, 0.12, 6.0, 3.0, 0.18, 0.30, 0.012, 0.7, 0.08, 0.012, (1.25, 1.45),
-                           1.45, 0.9),
-})  # fmt: skip
+MISMATCH_LEVELS: Mapping[str, MismatchSpec] = MappingProxyType(
+    {
+        "none": MismatchSpec(
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, (1.0, 1.0), 1.0, 1.0
+        ),
+        "mild": MismatchSpec(
+            0.03, 0.06, 3.0, 1.5, 0.09, 0.15, 0.006, 0.2, 0.04, 0.006, (1.1, 1.2), 1.2, 0.95
+        ),
+        "strong": MismatchSpec(
+            0.06, 0.12, 6.0, 3.0, 0.18, 0.30, 0.012, 0.45, 0.08, 0.012, (1.25, 1.45), 1.45, 0.9
+        ),
+    }
+)
 """The mismatch levels ``none``, ``mild`` and ``strong`` (see :class:`MismatchSpec`)."""
 
 LENGTH_KEYS = ("upper_arm", "forearm", "hand_offset", "shoulder_half_width", "head_above_shoulders")
@@ -168,7 +208,9 @@ def body_shape(
         The :class:`BodyShape`.
     """
     if mismatch not in MISMATCH_LEVELS:
-        raise ValueError(f"unknown mismatch level {mismatch!r}; levels: {', '.join(MISMATCH_LEVELS)}")
+        raise ValueError(
+            f"unknown mismatch level {mismatch!r}; levels: {', '.join(MISMATCH_LEVELS)}"
+        )
     if not (isinstance(height, (int, float)) and 1.0 <= float(height) <= 2.5):
         raise ValueError(f"body height must be between 1.0 and 2.5 m, got {height!r}")
     spec = MISMATCH_LEVELS[mismatch]
@@ -279,7 +321,9 @@ class BodyPoses(NamedTuple):
 def _rot_z(yaw: np.ndarray) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
     z, o = np.zeros_like(yaw), np.ones_like(yaw)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+    return np.stack(
+        [np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2
+    )
 
 
 def _perpendicular_frame(f: np.ndarray) -> np.ndarray:
@@ -294,7 +338,9 @@ def _perpendicular_frame(f: np.ndarray) -> np.ndarray:
 def torso_yaw(shape: BodyShape, times) -> np.ndarray:
     """The generator's own torso yaw (rad) at ``times`` (s): offset plus slow sway."""
     t = np.asarray(times, dtype=np.float64)
-    return shape.yaw_offset + shape.yaw_sway * np.sin(2.0 * math.pi * t / shape.yaw_period + shape.yaw_phase)
+    return shape.yaw_offset + shape.yaw_sway * np.sin(
+        2.0 * math.pi * t / shape.yaw_period + shape.yaw_phase
+    )
 
 
 def shoulder_centres(shape: BodyShape, upper_body: np.ndarray) -> np.ndarray:
@@ -308,7 +354,9 @@ def shoulder_centres(shape: BodyShape, upper_body: np.ndarray) -> np.ndarray:
     for arm, side in ((0, -1.0), (1, 1.0)):
         rest = np.array([side * shape.shoulder_half_width, 0.0, 0.0])
         pivot = rest + clavicle_pivot(shape.height) * np.array([side, 1.0, 1.0])
-        elev, prot = girdle_angles(upper_body[:, arm], shape.girdle_elevation, shape.girdle_protraction)
+        elev, prot = girdle_angles(
+            upper_body[:, arm], shape.girdle_elevation, shape.girdle_protraction
+        )
         out.append(shoulder_girdle(rest, pivot, side, elev, prot))
     return np.stack(out, axis=1)
 
@@ -366,7 +414,9 @@ def pose_body(
             mid = sh + frac * shape.upper_arm * up
             r_mid = r_s + frac * (r_e - r_s)
             widen = 1.0 + 0.5 * (shape.cuff_radius / (r_w + slack) - 1.0)
-            cones.append((sh, mid, r_s + slack + 0.004, (r_mid + slack + 0.004) * widen, f"{side}_upper_arm"))
+            cones.append(
+                (sh, mid, r_s + slack + 0.004, (r_mid + slack + 0.004) * widen, f"{side}_upper_arm")
+            )
             cones.append((sh, el, r_s, r_e, f"{side}_upper_arm_skin"))
             cones.append((el, wr, r_e, r_w, f"{side}_forearm_skin"))
         else:
@@ -377,7 +427,18 @@ def pose_body(
                 cones.append((el, wr, r_e, r_w, f"{side}_forearm_skin"))
         # the palm's root joins wrist and hand centre (the tracker leaves a gap there)
         cones.append((wr, hand, 0.85 * r_w, 0.85 * r_w, f"{side}_hand"))
-        quads.append((hand, _perpendicular_frame(fo), shape.hand_axes, 0.0, f"{side}_hand", 0.0, f"{side}_hand", False))
+        quads.append(
+            (
+                hand,
+                _perpendicular_frame(fo),
+                shape.hand_axes,
+                0.0,
+                f"{side}_hand",
+                0.0,
+                f"{side}_hand",
+                False,
+            )
+        )
 
     # head, neck, torso, legs (fixed fractions of the height: the tracker has no torso model)
     head_rot = rot
@@ -385,13 +446,40 @@ def pose_body(
     torso_top = -0.02 * h
     half_w, half_d, y_off = 0.092 * h, 0.062 * h, -0.005 * h
     bottom = -0.30 * h
-    quads.append((world(np.array([0.0, y_off, bottom])), rot, np.array([half_w, half_d, 1.0]),
-                  torso_top - bottom, "torso", (-0.24 * h) - bottom, "trousers", False))  # fmt: skip
-    quads.append((world(np.array([0.0, y_off, torso_top])), rot, np.array([half_w, half_d, 0.05 * h]),
-                  0.0, "torso", 0.0, "torso", False))  # fmt: skip
+    quads.append(
+        (
+            world(np.array([0.0, y_off, bottom])),
+            rot,
+            np.array([half_w, half_d, 1.0]),
+            torso_top - bottom,
+            "torso",
+            (-0.24 * h) - bottom,
+            "trousers",
+            False,
+        )
+    )
+    quads.append(
+        (
+            world(np.array([0.0, y_off, torso_top])),
+            rot,
+            np.array([half_w, half_d, 0.05 * h]),
+            0.0,
+            "torso",
+            0.0,
+            "torso",
+            False,
+        )
+    )
     neck_a = world(np.array([0.0, y_off - 0.005 * h, torso_top + 0.03 * h]))
-    neck_b = world(np.array([0.0, shape.head_forward - 0.01 * h,
-                             shape.head_above_shoulders - 0.5 * shape.head_axes[2]]))  # fmt: skip
+    neck_b = world(
+        np.array(
+            [
+                0.0,
+                shape.head_forward - 0.01 * h,
+                shape.head_above_shoulders - 0.5 * shape.head_axes[2],
+            ]
+        )
+    )
     cones.append((neck_a, neck_b, 0.033 * h, 0.033 * h, "neck"))
     floor = -shape.shoulder_height
     for side, sx in (("l", -1.0), ("r", 1.0)):
@@ -399,8 +487,18 @@ def pose_body(
         ankle = world(np.array([sx * 0.065 * h, y_off, floor + 0.05 * h]))
         cones.append((hip, ankle, 0.05 * h, 0.024 * h, f"{side}_leg"))
         shoe = world(np.array([sx * 0.065 * h, y_off + 0.035 * h, floor + 0.026 * h]))
-        quads.append((shoe, rot, np.array([0.032, 0.07, 0.026]) * h, 0.0, f"{side}_shoe", 0.0,
-                      f"{side}_shoe", False))  # fmt: skip
+        quads.append(
+            (
+                shoe,
+                rot,
+                np.array([0.032, 0.07, 0.026]) * h,
+                0.0,
+                f"{side}_shoe",
+                0.0,
+                f"{side}_shoe",
+                False,
+            )
+        )
 
     rc = RoundCones(
         a=np.stack([c[0] for c in cones], axis=1),

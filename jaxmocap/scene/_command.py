@@ -22,19 +22,52 @@ def add_render_parser(subparsers) -> argparse.ArgumentParser:
         "recording folder: calib.yaml, left/ and right/ PNGs (or mp4), gt.npz (ground truth of the "
         f"generator's own body) and scene.json. Built-in motions: {builtins}.",
     )
-    p.add_argument("--motion", required=True, metavar="FILE|builtin:NAME",
-                   help="a BVH, C3D or Vicon CSV file, or a built-in motion")  # fmt: skip
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (must not exist or be empty)")
-    p.add_argument("--frames", type=int, metavar="N", help="number of frames (default: the whole motion)")
-    p.add_argument("--fps", type=float, metavar="F", help="frame rate (default: the file's; 30 for built-ins)")
-    p.add_argument("--mismatch", choices=tuple(MISMATCH_LEVELS), default="none",
-                   help="body mismatch against the tracker's model (default: %(default)s)")  # fmt: skip
+    p.add_argument(
+        "--motion",
+        required=True,
+        metavar="FILE|builtin:NAME",
+        help="a BVH, C3D or Vicon CSV file, or a built-in motion",
+    )
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="output folder (must not exist or be empty)"
+    )
+    p.add_argument(
+        "--frames", type=int, metavar="N", help="number of frames (default: the whole motion)"
+    )
+    p.add_argument(
+        "--fps", type=float, metavar="F", help="frame rate (default: the file's; 30 for built-ins)"
+    )
+    p.add_argument(
+        "--mismatch",
+        choices=tuple(MISMATCH_LEVELS),
+        default="none",
+        help="body mismatch against the tracker's model (default: %(default)s)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
     p.add_argument("--short-sleeves", action="store_true", help="short sleeves (bare forearms)")
-    p.add_argument("--distractors", action="store_true", help="skin-coloured objects in the background")
-    p.add_argument("--motion-blur", action="store_true", help="motion blur (3 sub-frames per frame)")
-    p.add_argument("--distance", type=float, metavar="M", help="rig to person in metres (default: 1.7-2.3 by seed)")
-    p.add_argument("--height", type=float, metavar="M", help="body height in metres (default: 1.75 / from the file)")
+    p.add_argument(
+        "--distractors", action="store_true", help="skin-coloured objects in the background"
+    )
+    p.add_argument(
+        "--motion-blur", action="store_true", help="motion blur (3 sub-frames per frame)"
+    )
+    p.add_argument(
+        "--distance",
+        type=float,
+        metavar="M",
+        help="rig to person in metres (default: 1.7-2.3 by seed)",
+    )
+    p.add_argument(
+        "--height",
+        type=float,
+        metavar="M",
+        help="body height in metres (default: 1.75 / from the file)",
+    )
+    p.add_argument(
+        "--marker-set",
+        metavar="NAME|FILE",
+        help="marker-set mapping of a mocap file (default: picked from the file's names)",
+    )
     p.add_argument("--video", action="store_true", help="write left.mp4/right.mp4 instead of PNGs")
     p.add_argument("--force", action="store_true", help="write into an existing, non-empty folder")
     p.set_defaults(func=run_render)
@@ -42,7 +75,7 @@ def add_render_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run_render(args) -> int:
-    """Run ``jaxmocap render``; bad input raises ValueError / FileNotFoundError / FileExistsError."""
+    """Run ``jaxmocap render``; bad input raises ValueError, FileNotFoundError, FileExistsError."""
     from ._generate import SceneConfig, render_recording
 
     motion = args.motion
@@ -54,14 +87,32 @@ def run_render(args) -> int:
         raise ValueError(f"--fps must be positive, got {args.fps}")
     if args.distance is not None and not (1.0 <= args.distance <= 4.0):
         raise ValueError(f"--distance must be between 1.0 and 4.0 m, got {args.distance}")
-    config = SceneConfig(mismatch=args.mismatch, seed=args.seed, short_sleeves=args.short_sleeves,
-                         distractors=args.distractors, motion_blur=args.motion_blur,
-                         distance=args.distance, height=getattr(args, "height", None))  # fmt: skip
+    config = SceneConfig(
+        mismatch=args.mismatch,
+        seed=args.seed,
+        short_sleeves=args.short_sleeves,
+        distractors=args.distractors,
+        motion_blur=args.motion_blur,
+        distance=args.distance,
+        height=getattr(args, "height", None),
+    )
     t0 = time.perf_counter()
-    summary = render_recording(motion, args.out, config, num_frames=args.frames, fps=args.fps,
-                               video=args.video, force=args.force)  # fmt: skip
+    summary = render_recording(
+        motion,
+        args.out,
+        config,
+        num_frames=args.frames,
+        fps=args.fps,
+        video=args.video,
+        force=args.force,
+        marker_set=getattr(args, "marker_set", None),
+    )
     total = time.perf_counter() - t0
-    rate = summary.num_frames / summary.render_seconds if summary.render_seconds > 0 else float("inf")
-    print(f"jaxmocap render: wrote {summary.num_frames} stereo frames at {summary.fps:g} fps to "
-          f"{summary.out} (rendering {rate:.1f} stereo frames/s, {total:.1f} s in all)")  # fmt: skip
+    rate = (
+        summary.num_frames / summary.render_seconds if summary.render_seconds > 0 else float("inf")
+    )
+    print(
+        f"jaxmocap render: wrote {summary.num_frames} stereo frames at {summary.fps:g} fps to "
+        f"{summary.out} (rendering {rate:.1f} stereo frames/s, {total:.1f} s in all)"
+    )
     return 0

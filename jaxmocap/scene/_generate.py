@@ -1,4 +1,4 @@
-"""Scene assembly: motion -> generator body -> stereo images with lighting and noise -> ground truth.
+"""Scene assembly: motion -> generator body -> stereo images (lighting, noise) -> ground truth.
 
 Pipeline (:func:`make_scene`, then :meth:`Scene.frame` per frame, :meth:`Scene.ground_truth`):
 
@@ -55,7 +55,15 @@ from ..io import (
     to_project_frame,
 )
 from ._background import make_room, render_room
-from ._body import MISMATCH_LEVELS, PART, PART_MATERIAL, PARTS, BodyPoses, BodyShape, body_shape, pose_body, torso_yaw
+from ._body import (
+    MISMATCH_LEVELS,
+    PART,
+    PART_MATERIAL,
+    PARTS,
+    body_shape,
+    pose_body,
+    torso_yaw,
+)
 from ._motions import builtin_marker_set, builtin_motion, is_builtin
 from ._raster import (
     Buffers,
@@ -70,10 +78,24 @@ from ._raster import (
     to_camera,
 )
 
-SKIN_TONES = ((236, 188, 160), (224, 172, 140), (205, 150, 115), (176, 120, 88), (141, 95, 66),
-              (104, 70, 50))  # fmt: skip
-SHIRT_COLOURS = ((36, 68, 160), (32, 120, 72), (28, 112, 132), (96, 52, 128), (84, 88, 96),
-                 (30, 34, 60), (150, 30, 40))  # fmt: skip
+
+SKIN_TONES = (
+    (236, 188, 160),
+    (224, 172, 140),
+    (205, 150, 115),
+    (176, 120, 88),
+    (141, 95, 66),
+    (104, 70, 50),
+)
+SHIRT_COLOURS = (
+    (36, 68, 160),
+    (32, 120, 72),
+    (28, 112, 132),
+    (96, 52, 128),
+    (84, 88, 96),
+    (30, 34, 60),
+    (150, 30, 40),
+)
 TROUSER_COLOURS = ((38, 40, 52), (34, 48, 84), (70, 62, 54), (20, 20, 22))
 HAIR_COLOURS = ((36, 26, 20), (70, 48, 28), (18, 18, 18), (120, 90, 55))
 SHOE_COLOURS = ((25, 25, 25), (230, 230, 230), (80, 50, 30))
@@ -128,13 +150,20 @@ class FrameLayers(NamedTuple):
 # ----------------------------------------------------------------------------- motion input
 
 
-def load_motion(motion: str | os.PathLike | MotionRecording, *, num_frames: int | None = None,
-                fps: float | None = None, height: float = 1.75) -> MotionRecording:  # fmt: skip
+def load_motion(
+    motion: str | os.PathLike | MotionRecording,
+    *,
+    num_frames: int | None = None,
+    fps: float | None = None,
+    height: float = 1.75,
+) -> MotionRecording:
     """A recording from ``builtin:NAME``, a motion file path, or a recording (returned as is)."""
     if isinstance(motion, MotionRecording):
         return motion
     if isinstance(motion, str) and is_builtin(motion):
-        return builtin_motion(motion, num_frames=num_frames, fps=30.0 if fps is None else fps, height=height)
+        return builtin_motion(
+            motion, num_frames=num_frames, fps=30.0 if fps is None else fps, height=height
+        )
     return read_motion(motion)
 
 
@@ -159,35 +188,55 @@ def motion_points(motion: MotionRecording, marker_set: MarkerSet | str | None = 
     if motion.num_frames == 0:
         raise ValueError(f"{source}: the motion has no frames")
     if marker_set is None:
-        ms = builtin_marker_set() if motion.format == "builtin" else find_marker_set(motion)
+        if motion.format == "builtin":
+            ms = builtin_marker_set()
+        else:
+            try:
+                ms = find_marker_set(motion)
+            except ValueError as e:
+                raise ValueError(
+                    str(e).replace(
+                        "Write a mapping file and pass it to extract_upper_body",
+                        "Give a marker-set JSON file (--marker-set)",
+                    )
+                ) from None
     elif isinstance(marker_set, MarkerSet):
         ms = marker_set
     else:
         ms = load_marker_set(marker_set)
     if motion.up_axis != "+z" or motion.forward_axis != "+y":
-        motion = to_project_frame(motion, up_axis=ms.up_axis or motion.up_axis,
-                                  forward_axis=ms.forward_axis or motion.forward_axis)  # fmt: skip
+        motion = to_project_frame(
+            motion,
+            up_axis=ms.up_axis or motion.up_axis,
+            forward_axis=ms.forward_axis or motion.forward_axis,
+        )
     points, present = extract_upper_body(motion, ms)
     names = GT_JOINT_NAMES
     for j in range(1, 7):
         if not present[j]:
-            raise ValueError(f"{source}: marker set {ms.name!r} gives no {names[j]!r}; the scene needs "
-                             "both shoulders, elbows and hands")  # fmt: skip
+            raise ValueError(
+                f"{source}: marker set {ms.name!r} gives no {names[j]!r}; the scene needs "
+                "both shoulders, elbows and hands"
+            )
         points[:, j] = _fill_gaps(points[:, j], names[j], source)
     if present[0]:
         points[:, 0] = _fill_gaps(points[:, 0], names[0], source)
     return points, present, ms.name
 
 
-def resample(points: np.ndarray, fps_in: float, fps_out: float, num_frames: int | None, source: str):
+def resample(
+    points: np.ndarray, fps_in: float, fps_out: float, num_frames: int | None, source: str
+):
     """Points at ``fps_out`` by linear interpolation in time; the first ``num_frames`` frames."""
     t_in = points.shape[0]
     duration = (t_in - 1) / fps_in
     available = int(math.floor(duration * fps_out + 1e-9)) + 1
     n = available if num_frames is None else int(num_frames)
     if n > available:
-        raise ValueError(f"{source}: the motion has {t_in} frames at {fps_in:g} fps ({duration:.2f} s); "
-                         f"{n} frames at {fps_out:g} fps need {(n - 1) / fps_out:.2f} s")  # fmt: skip
+        raise ValueError(
+            f"{source}: the motion has {t_in} frames at {fps_in:g} fps ({duration:.2f} s); "
+            f"{n} frames at {fps_out:g} fps need {(n - 1) / fps_out:.2f} s"
+        )
     if fps_out == fps_in:
         return points[:n].copy()
     src = np.arange(n) * (fps_in / fps_out)
@@ -252,11 +301,15 @@ def _place_rig(rig: StereoRig, distance, lateral, cam_height, pitch) -> StereoRi
 def _lighting(rng: np.random.Generator, times: np.ndarray, amplitude: float):
     """Per frame: light direction (T, 3) world, global gain (T,), colour cast (T, 3)."""
     ph = rng.uniform(0, 2 * math.pi, 5)
-    az = math.radians(35.0) * np.sin(2 * math.pi * times / 9.0 + ph[0]) + float(rng.uniform(-0.5, 0.5))
+    az = math.radians(35.0) * np.sin(2 * math.pi * times / 9.0 + ph[0]) + float(
+        rng.uniform(-0.5, 0.5)
+    )
     el = math.radians(40.0) + math.radians(10.0) * np.sin(2 * math.pi * times / 13.0 + ph[1])
     light = np.stack([np.sin(az) * np.cos(el), np.cos(az) * np.cos(el), np.sin(el)], axis=-1)
-    gain = 1.0 + amplitude * (0.7 * np.sin(2 * math.pi * times / 7.3 + ph[2])
-                              + 0.3 * np.sin(2 * math.pi * times / 2.9 + ph[3]))  # fmt: skip
+    gain = 1.0 + amplitude * (
+        0.7 * np.sin(2 * math.pi * times / 7.3 + ph[2])
+        + 0.3 * np.sin(2 * math.pi * times / 2.9 + ph[3])
+    )
     cast = 0.03 * np.sin(2 * math.pi * times / 11.0 + ph[4])
     colour = np.stack([1.0 + cast, np.ones_like(cast), 1.0 - cast], axis=-1)
     return light, gain, colour
@@ -277,7 +330,7 @@ def _chunks(x: np.ndarray, size: int = _CHUNK):
     """Frame chunks of a fixed length (the last padded with its final frame), so that jitted
     functions compile once whatever the number of frames."""
     for start in range(0, x.shape[0], size):
-        c = x[start:start + size]
+        c = x[start : start + size]
         if c.shape[0] < size:
             c = np.concatenate([c, np.repeat(c[-1:], size - c.shape[0], axis=0)])
         yield c
@@ -299,8 +352,24 @@ class Scene:
         source: the motion's source (file path or ``builtin:NAME``); marker_set: its marker set.
     """
 
-    def __init__(self, config, shape, poses, rig, views, backgrounds, table, fps, lighting,
-                 colours, source, marker_set, distance, lateral, camera_height):  # fmt: skip
+    def __init__(
+        self,
+        config,
+        shape,
+        poses,
+        rig,
+        views,
+        backgrounds,
+        table,
+        fps,
+        lighting,
+        colours,
+        source,
+        marker_set,
+        distance,
+        lateral,
+        camera_height,
+    ):
         self.config, self.shape, self.poses, self.rig = config, shape, poses, rig
         self.views: tuple[View, View] = views
         self.backgrounds = backgrounds
@@ -336,7 +405,10 @@ class Scene:
                 subs.append((k, j, abs(w)))
         imgs, lab, dep = [], None, None
         for k0, k1, w in subs:
-            prims = to_camera(view, self.poses.cones, self.poses.quadrics, blend=(k0, k1, w))
+            if w == 0.0:
+                prims = to_camera(view, self.poses.cones, self.poses.quadrics, k0)
+            else:
+                prims = to_camera(view, self.poses.cones, self.poses.quadrics, blend=(k0, k1, w))
             light = view.R @ ((1.0 - w) * self.light[k0] + w * self.light[k1])
             box = rasterize(view, prims, light, buf, full_frame=full_frame)
             if layers and w == 0.0:
@@ -344,10 +416,14 @@ class Scene:
             imgs.append(compose(self.backgrounds[cam], buf, box, self.table))
         img = imgs[0] if len(imgs) == 1 else np.rint(np.mean(imgs, axis=0)).astype(np.uint8)
         if view.maps is not None:
-            img = cv2.remap(img, view.maps[0], view.maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            img = cv2.remap(
+                img, view.maps[0], view.maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
             if layers:
                 lab = cv2.remap(lab, view.maps[0], view.maps[1], cv2.INTER_NEAREST)
-                dep = cv2.remap(dep, view.maps[0], view.maps[1], cv2.INTER_NEAREST, borderValue=np.inf)
+                dep = cv2.remap(
+                    dep, view.maps[0], view.maps[1], cv2.INTER_NEAREST, borderValue=np.inf
+                )
         return img, lab, dep
 
     def _post(self, img: np.ndarray, cam: int, k: int, rng: np.random.Generator) -> np.ndarray:
@@ -363,17 +439,23 @@ class Scene:
             p = int(rng.integers(pos.shape[0]))
             dy, dx = (int(v) for v in rng.integers(0, margin, 2))
             h, w = img.shape[:2]
-            img = cv2.subtract(cv2.add(img, pos[p, dy:dy + h, dx:dx + w]), neg[p, dy:dy + h, dx:dx + w])
+            img = cv2.subtract(
+                cv2.add(img, pos[p, dy : dy + h, dx : dx + w]), neg[p, dy : dy + h, dx : dx + w]
+            )
         return img
 
-    def frame(self, k: int) -> tuple[np.ndarray, np.ndarray]:
-        """The stereo pair of frame ``k``: (left, right) RGB uint8 (H, W, 3)."""
+    def frame(self, k: int, *, full_frame: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The stereo pair of frame ``k``: (left, right) RGB uint8 (H, W, 3).
+
+        ``full_frame`` casts every primitive over the whole image instead of its pixel box (the
+        naive peer of the benchmark; the images are identical).
+        """
         if not (0 <= k < self.num_frames):
             raise IndexError(f"frame {k} out of range [0, {self.num_frames})")
         rng = np.random.default_rng([int(self.config.seed), int(k)])
         out = []
         for cam in (0, 1):
-            img, _, _ = self._composite(cam, k)
+            img, _, _ = self._composite(cam, k, full_frame=full_frame)
             out.append(self._post(img, cam, k, rng))
         return out[0], out[1]
 
@@ -392,7 +474,7 @@ class Scene:
         return FrameLayers(np.stack(labs), np.stack(deps), np.stack(cleans))
 
     def camera_primitives(self, cam: int, k: int):
-        """Frame ``k``'s primitives in camera ``cam``'s frame (:class:`_raster.CameraPrimitives`)."""
+        """Frame ``k``'s primitives in camera ``cam``'s frame (``_raster.CameraPrimitives``)."""
         return to_camera(self.views[cam], self.poses.cones, self.poses.quadrics, k)
 
     def base_colour(self, part: str) -> np.ndarray:
@@ -407,9 +489,11 @@ class Scene:
         return self.poses.joints @ v.R.T + v.t
 
     def base_euler(self) -> np.ndarray:
-        """(T, 3) the torso rotation as the tracker's base rotation (intrinsic "yxz"), left camera."""
+        """(T, 3) torso rotation as the tracker's base rotation (intrinsic "yxz"), left camera."""
         r_b = self.views[0].R @ self.poses.torso_rotation @ _TRACKER_AXES
-        return np.concatenate([np.asarray(_euler(c), np.float64) for c in _chunks(r_b)])[: self.num_frames]
+        return np.concatenate([np.asarray(_euler(c), np.float64) for c in _chunks(r_b)])[
+            : self.num_frames
+        ]
 
     def hand_visible(self) -> np.ndarray:
         """(T, 2) whether each hand centre is inside both images and unoccluded in both."""
@@ -419,8 +503,13 @@ class Scene:
         for cam, view in enumerate(self.views):
             uv = project_points(view, hands)
             pc = hands @ view.R.T + view.t
-            inside = ((uv[..., 0] >= -0.5) & (uv[..., 0] < view.width - 0.5) & (uv[..., 1] >= -0.5)
-                      & (uv[..., 1] < view.height - 0.5) & (pc[..., 2] > 0))  # fmt: skip
+            inside = (
+                (uv[..., 0] >= -0.5)
+                & (uv[..., 0] < view.width - 0.5)
+                & (uv[..., 1] >= -0.5)
+                & (uv[..., 1] < view.height - 0.5)
+                & (pc[..., 2] > 0)
+            )
             for k in range(self.num_frames):
                 lab, _ = first_hits(self.camera_primitives(cam, k), pc[k])
                 inside[k] &= lab == want
@@ -436,10 +525,21 @@ class Scene:
         for p, e in zip(_chunks(pts), _chunks(euler)):  # fixed chunk shapes: one compilation
             _, fit = fit_upper_body(p, dims, e)
             arms.append(np.stack([np.asarray(fit.left_arm), np.asarray(fit.right_arm)], axis=1))
-            offs.append(np.stack([np.asarray(fit.left_shoulder_offset), np.asarray(fit.right_shoulder_offset)], axis=1))
+            offs.append(
+                np.stack(
+                    [np.asarray(fit.left_shoulder_offset), np.asarray(fit.right_shoulder_offset)],
+                    axis=1,
+                )
+            )
         n = self.num_frames
-        return GroundTruth(self.fps, GT_JOINT_NAMES, pts, np.concatenate(arms)[:n].astype(np.float64),
-                           np.concatenate(offs)[:n].astype(np.float64), self.hand_visible())  # fmt: skip
+        return GroundTruth(
+            self.fps,
+            GT_JOINT_NAMES,
+            pts,
+            np.concatenate(arms)[:n].astype(np.float64),
+            np.concatenate(offs)[:n].astype(np.float64),
+            self.hand_visible(),
+        )
 
     def metadata(self) -> dict:
         """A JSON-able description of the scene (``scene.json`` of a recording)."""
@@ -490,9 +590,14 @@ def make_scene(
         The :class:`Scene`.
     """
     if config.mismatch not in MISMATCH_LEVELS:
-        raise ValueError(f"unknown mismatch level {config.mismatch!r}; levels: {', '.join(MISMATCH_LEVELS)}")
-    if num_frames is not None and (isinstance(num_frames, bool) or not isinstance(num_frames, (int, np.integer))
-                                   or num_frames < 1):  # fmt: skip
+        raise ValueError(
+            f"unknown mismatch level {config.mismatch!r}; levels: {', '.join(MISMATCH_LEVELS)}"
+        )
+    if num_frames is not None and (
+        isinstance(num_frames, bool)
+        or not isinstance(num_frames, (int, np.integer))
+        or num_frames < 1
+    ):
         raise ValueError(f"the number of frames must be a positive integer, got {num_frames!r}")
     if fps is not None and not (isinstance(fps, (int, float)) and math.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be a positive number, got {fps!r}")
@@ -507,8 +612,11 @@ def make_scene(
     points, present, ms_name = motion_points(rec, marker_set)
     fps_out = float(rec.fps if fps is None else fps)
     points = resample(points, rec.fps, fps_out, num_frames, source)
-    height = float(height_given) if height_given is not None else (
-        1.75 if rec.format == "builtin" else estimate_height(points, present))  # fmt: skip
+    height = (
+        float(height_given)
+        if height_given is not None
+        else (1.75 if rec.format == "builtin" else estimate_height(points, present))
+    )
 
     shape = body_shape(height, config.mismatch, rng=rng, short_sleeves=config.short_sleeves)
     dirs = arm_directions_from_points(points)
@@ -516,25 +624,60 @@ def make_scene(
     origin = np.array([0.0, 0.0, shape.shoulder_height])
     poses = pose_body(shape, dirs, origin, torso_yaw(shape, times))
 
-    distance = float(config.distance) if config.distance is not None else float(rng.uniform(1.7, 2.3))
-    lateral = float(config.lateral) if config.lateral is not None else float(rng.uniform(-0.15, 0.15))
-    cam_h = float(config.camera_height) if config.camera_height is not None else shape.shoulder_height - 0.05
-    rig = _place_rig(config.rig if config.rig is not None else armar_head_rig(), distance, lateral, cam_h,
-                     math.radians(config.camera_pitch_deg))  # fmt: skip
+    distance = (
+        float(config.distance) if config.distance is not None else float(rng.uniform(1.7, 2.3))
+    )
+    lateral = (
+        float(config.lateral) if config.lateral is not None else float(rng.uniform(-0.15, 0.15))
+    )
+    cam_h = (
+        float(config.camera_height)
+        if config.camera_height is not None
+        else shape.shoulder_height - 0.05
+    )
+    rig = _place_rig(
+        config.rig if config.rig is not None else armar_head_rig(),
+        distance,
+        lateral,
+        cam_h,
+        math.radians(config.camera_pitch_deg),
+    )
     views = (make_view(rig.left), make_view(rig.right))
 
     def pick(palette):
         return np.asarray(palette[int(rng.integers(len(palette)))], np.float64)
 
-    colours = {"background": np.zeros(3), "skin": pick(SKIN_TONES), "shirt": pick(SHIRT_COLOURS),
-               "hair": pick(HAIR_COLOURS), "trousers": pick(TROUSER_COLOURS), "shoes": pick(SHOE_COLOURS)}  # fmt: skip
+    colours = {
+        "background": np.zeros(3),
+        "skin": pick(SKIN_TONES),
+        "shirt": pick(SHIRT_COLOURS),
+        "hair": pick(HAIR_COLOURS),
+        "trousers": pick(TROUSER_COLOURS),
+        "shoes": pick(SHOE_COLOURS),
+    }
     base = np.stack([colours[PART_MATERIAL[p]] for p in PARTS])
-    room = make_room(rng, distance=distance, distractors=config.distractors, skin_rgb=colours["skin"])
+    room = make_room(
+        rng, distance=distance, distractors=config.distractors, skin_rgb=colours["skin"]
+    )
     backgrounds = tuple(render_room(v, room) for v in views)
     lighting = _lighting(rng, times, config.lighting_change)
-    return Scene(config, shape, poses, rig, views, backgrounds, colour_table(base), fps_out, lighting,
-                 {k: v.astype(np.uint8) for k, v in colours.items()}, source, ms_name, distance, lateral,
-                 cam_h)  # fmt: skip
+    return Scene(
+        config,
+        shape,
+        poses,
+        rig,
+        views,
+        backgrounds,
+        colour_table(base),
+        fps_out,
+        lighting,
+        {k: v.astype(np.uint8) for k, v in colours.items()},
+        source,
+        ms_name,
+        distance,
+        lateral,
+        cam_h,
+    )
 
 
 # ----------------------------------------------------------------------------- recordings
@@ -568,7 +711,9 @@ def render_recording(
     """
     out = pathlib.Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
-        raise FileExistsError(f"output folder exists and is not empty: {out} (use --force to write into it)")
+        raise FileExistsError(
+            f"output folder exists and is not empty: {out} (use --force to write into it)"
+        )
     scene = make_scene(motion, config, num_frames=num_frames, fps=fps, marker_set=marker_set)
     spent = 0.0
     with RecordingWriter(out, scene.rig, scene.fps, video=video, force=force) as writer:

@@ -32,8 +32,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..io import MotionRecording, marker_set_from_dict
-from ..io import MarkerSet
+from ..io import MarkerSet, MotionRecording, marker_set_from_dict
+
 
 # ----------------------------------------------------------------------------- proportions
 
@@ -98,8 +98,7 @@ def arm_directions(angles, side: float) -> tuple[np.ndarray, np.ndarray]:
     anterior = np.stack([-hx * hy * (1.0 - ce), ce + hx * hx * (1.0 - ce), hy * se], axis=-1)
     # humeral rotation about the upper arm by side * rotation (anterior is orthogonal to it)
     ang = side * r
-    turned = (np.cos(ang)[..., None] * anterior
-              + np.sin(ang)[..., None] * np.cross(upper, anterior))  # fmt: skip
+    turned = np.cos(ang)[..., None] * anterior + np.sin(ang)[..., None] * np.cross(upper, anterior)
     forearm = np.cos(f)[..., None] * upper + np.sin(f)[..., None] * turned
     return upper, forearm
 
@@ -121,7 +120,9 @@ def arm_angles_from_directions(upper, forearm, side: float) -> np.ndarray:
     ce, se = np.cos(elev), np.sin(elev)
     anterior = np.stack([-hx * hy * (1.0 - ce), ce + hx * hx * (1.0 - ce), hy * se], axis=-1)
     perp = f - np.sum(f * u, axis=-1, keepdims=True) * u
-    ang = np.arctan2(np.sum(perp * np.cross(u, anterior), axis=-1), np.sum(perp * anterior, axis=-1))
+    ang = np.arctan2(
+        np.sum(perp * np.cross(u, anterior), axis=-1), np.sum(perp * anterior, axis=-1)
+    )
     return np.stack([plane, elev, side * ang, flex], axis=-1)
 
 
@@ -197,8 +198,13 @@ REST = _pose()
 
 def _reach_forward():
     reach = _pose(right=(80.0, 85.0, -10.0, 8.0))
-    return [_hold(REST, 0.3), _move(REST, reach, 1.1), _hold(reach, 0.5), _move(reach, REST, 1.1),
-            _hold(REST, 0.3)]  # fmt: skip
+    return [
+        _hold(REST, 0.3),
+        _move(REST, reach, 1.1),
+        _hold(reach, 0.5),
+        _move(reach, REST, 1.1),
+        _hold(REST, 0.3),
+    ]
 
 
 def _wave():
@@ -225,22 +231,39 @@ def _circle():
         ang[:, 1, 3] = np.radians(15.0)
         return ang
 
-    return [_hold(REST, 0.2), _move(REST, start, 1.0), _Piece(3.2, around), _move(start, REST, 1.0),
-            _hold(REST, 0.3)]  # fmt: skip
+    return [
+        _hold(REST, 0.2),
+        _move(REST, start, 1.0),
+        _Piece(3.2, around),
+        _move(start, REST, 1.0),
+        _hold(REST, 0.3),
+    ]
 
 
 def _raise_both_arms():
     up = _pose(left=(30.0, 160.0, 40.0, 10.0), right=(30.0, 160.0, 40.0, 10.0))
-    return [_hold(REST, 0.2), _move(REST, up, 1.5), _hold(up, 0.6), _move(up, REST, 1.5),
-            _hold(REST, 0.3)]  # fmt: skip
+    return [
+        _hold(REST, 0.2),
+        _move(REST, up, 1.5),
+        _hold(up, 0.6),
+        _move(up, REST, 1.5),
+        _hold(REST, 0.3),
+    ]
 
 
 def _cross_arms():
     # right hand in front of the face, then both forearms crossed in front of the chest
     face = _pose(right=(110.0, 68.0, -56.0, 126.0))
     crossed = _pose(left=(100.0, 48.0, -88.0, 92.0), right=(104.0, 58.0, -88.0, 88.0))
-    return [_hold(REST, 0.2), _move(REST, face, 1.0), _hold(face, 0.4), _move(face, crossed, 0.9),
-            _hold(crossed, 0.4), _move(crossed, REST, 1.1), _hold(REST, 0.3)]  # fmt: skip
+    return [
+        _hold(REST, 0.2),
+        _move(REST, face, 1.0),
+        _hold(face, 0.4),
+        _move(face, crossed, 0.9),
+        _hold(crossed, 0.4),
+        _move(crossed, REST, 1.1),
+        _hold(REST, 0.3),
+    ]
 
 
 _BUILTINS: dict[str, Callable[[], list[_Piece]]] = {
@@ -265,7 +288,7 @@ BUILTIN_DESCRIPTIONS = {
 
 
 def _resolve(name: str) -> str:
-    key = name[len(BUILTIN_PREFIX):] if name.startswith(BUILTIN_PREFIX) else name
+    key = name[len(BUILTIN_PREFIX) :] if name.startswith(BUILTIN_PREFIX) else name
     key = key.strip().lower().replace("-", "_")
     if key not in _BUILTINS:
         raise ValueError(
@@ -305,10 +328,21 @@ def builtin_arm_angles(name: str, times) -> np.ndarray:
 # ----------------------------------------------------------------------------- recordings
 
 BUILTIN_POINT_NAMES = (
-    "pelvis", "chest", "neck", "head",
-    "l_clavicle", "l_shoulder", "l_elbow", "l_wrist", "l_hand",
-    "r_clavicle", "r_shoulder", "r_elbow", "r_wrist", "r_hand",
-)  # fmt: skip
+    "pelvis",
+    "chest",
+    "neck",
+    "head",
+    "l_clavicle",
+    "l_shoulder",
+    "l_elbow",
+    "l_wrist",
+    "l_hand",
+    "r_clavicle",
+    "r_shoulder",
+    "r_elbow",
+    "r_wrist",
+    "r_hand",
+)
 """Point names of a built-in recording (project frame, metres)."""
 
 # real shoulder girdle of the built-in person (the same rhythm as the generator's "strong" level)
@@ -378,7 +412,11 @@ def builtin_motion(
         raise ValueError(f"height must be between 1.0 and 2.5 m, got {height!r}")
     if num_frames is None:
         num_frames = max(1, int(round(builtin_period(key) * fps)))
-    if isinstance(num_frames, bool) or not isinstance(num_frames, (int, np.integer)) or num_frames < 1:
+    if (
+        isinstance(num_frames, bool)
+        or not isinstance(num_frames, (int, np.integer))
+        or num_frames < 1
+    ):
         raise ValueError(f"num_frames must be a positive integer, got {num_frames!r}")
     times = np.arange(int(num_frames)) / float(fps)
     angles = builtin_arm_angles(key, times)
@@ -405,8 +443,18 @@ def builtin_marker_set() -> MarkerSet:
             "formats": ["builtin"],
             "up_axis": "+z",
             "forward_axis": "+y",
-            "points": {k: k for k in ("head", "l_shoulder", "l_elbow", "l_hand", "r_shoulder",
-                                      "r_elbow", "r_hand")},  # fmt: skip
+            "points": {
+                k: k
+                for k in (
+                    "head",
+                    "l_shoulder",
+                    "l_elbow",
+                    "l_hand",
+                    "r_shoulder",
+                    "r_elbow",
+                    "r_hand",
+                )
+            },
         },
         source="builtin",
     )

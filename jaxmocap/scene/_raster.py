@@ -1,7 +1,8 @@
 """Analytic ray casting of round cones, ellipsoids and elliptic cylinders with a depth buffer.
 
 Rays. For a pinhole camera (OpenCV frame, x right, y down, z forward) the ray of the pixel
-``(u, v)`` is ``P(t) = t d`` with ``d = (x, y, 1)``, ``x = (u - c_x) / f_x``, ``y = (v - c_y) / f_y``:
+``(u, v)`` is ``P(t) = t d`` with ``d = (x, y, 1)``, ``x = (u - c_x) / f_x``,
+``y = (v - c_y) / f_y``:
 the ray parameter ``t`` *is* the depth ``Z``, and every dot product ``d . v = v_x x + v_y y + v_z``
 separates into a row term and a column term, so it costs one addition per pixel; a quadratic form
 ``d^T G d`` costs three. Lens distortion is applied afterwards by remapping the ideal image
@@ -31,9 +32,11 @@ import math
 from typing import NamedTuple
 
 import cv2
+import jax
 import numpy as np
 
-from ._body import PART, PARTS, Quadrics, RoundCones
+from ._body import PART, Quadrics, RoundCones
+
 
 _F = np.float32
 SHADE_LEVELS = 128
@@ -87,20 +90,20 @@ class View(NamedTuple):
     """Remap tables ideal -> distorted image, None without distortion."""
 
 
-def distortion_maps(width, height, fx, fy, cx, cy, dist) -> tuple[np.ndarray, np.ndarray]:
-    """cv2.remap tables that turn an ideal pinhole image into the distorted one.
+def distortion_maps(camera) -> tuple[np.ndarray, np.ndarray]:
+    """cv2.remap tables that turn an ideal pinhole image into the distorted one of ``camera``.
 
     For each pixel of the distorted image, the pixel of the ideal image (same K) that the lens
-    maps there: the undistorted normalised point (OpenCV's iterative inverse) times K.
+    maps there: :func:`jaxmocap.cameras.undistort_points`, the exact inverse of the project's
+    :func:`jaxmocap.cameras.project`.
     """
-    k = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=np.float64)
-    uu, vv = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
-    pts = np.stack([uu.ravel(), vv.ravel()], axis=-1).reshape(-1, 1, 2)
-    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 40, 1e-10)
-    und = cv2.undistortPointsIter(pts, k, np.asarray(dist, np.float64), None, None, crit).reshape(-1, 2)
-    mx = (fx * und[:, 0] + cx).reshape(height, width).astype(np.float32)
-    my = (fy * und[:, 1] + cy).reshape(height, width).astype(np.float32)
-    return mx, my
+    from ..cameras import undistort_points
+
+    w, h = int(camera.width), int(camera.height)
+    uu, vv = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    pix = np.stack([uu, vv], axis=-1)
+    und = np.asarray(jax.jit(undistort_points)(camera, pix))
+    return und[..., 0].astype(np.float32), und[..., 1].astype(np.float32)
 
 
 def make_view(camera) -> View:
@@ -109,9 +112,20 @@ def make_view(camera) -> View:
     w, h = int(camera.width), int(camera.height)
     dist = np.asarray(camera.distortion, dtype=np.float64)
     rays = pixel_rays((np.arange(w) - cx) / fx, (np.arange(h) - cy) / fy)
-    maps = distortion_maps(w, h, fx, fy, cx, cy, dist) if np.any(dist != 0) else None
-    return View(w, h, fx, fy, cx, cy, np.asarray(camera.R_cam_from_world, np.float64),
-                np.asarray(camera.t_cam_from_world, np.float64), dist, rays, maps)  # fmt: skip
+    maps = distortion_maps(camera) if np.any(dist != 0) else None
+    return View(
+        w,
+        h,
+        fx,
+        fy,
+        cx,
+        cy,
+        np.asarray(camera.R_cam_from_world, np.float64),
+        np.asarray(camera.t_cam_from_world, np.float64),
+        dist,
+        rays,
+        maps,
+    )
 
 
 def project_points(view: View, points_world: np.ndarray) -> np.ndarray:
@@ -146,8 +160,13 @@ class CameraPrimitives(NamedTuple):
     q_hair: np.ndarray
 
 
-def to_camera(view: View, cones: RoundCones, quads: Quadrics, k: int | None = None,
-              blend: tuple[int, int, float] | None = None) -> CameraPrimitives:  # fmt: skip
+def to_camera(
+    view: View,
+    cones: RoundCones,
+    quads: Quadrics,
+    k: int | None = None,
+    blend: tuple[int, int, float] | None = None,
+) -> CameraPrimitives:
     """Frame ``k``'s primitives (or a blend ``(k0, k1, w)`` of two frames) in the view's frame."""
     if blend is not None:
         k0, k1, w = blend
@@ -165,10 +184,20 @@ def to_camera(view: View, cones: RoundCones, quads: Quadrics, k: int | None = No
         u, _, vt = np.linalg.svd(axes)
         axes = u @ vt
     return CameraPrimitives(
-        at(cones.a) @ r.T + t, at(cones.b) @ r.T + t, cones.ra, cones.rb, cones.part,
-        at(quads.centre) @ r.T + t, axes, quads.semi, quads.length, quads.part, quads.split,
-        quads.part_below, quads.hair,
-    )  # fmt: skip
+        at(cones.a) @ r.T + t,
+        at(cones.b) @ r.T + t,
+        cones.ra,
+        cones.rb,
+        cones.part,
+        at(quads.centre) @ r.T + t,
+        axes,
+        quads.semi,
+        quads.length,
+        quads.part,
+        quads.split,
+        quads.part_below,
+        quads.hair,
+    )
 
 
 # ----------------------------------------------------------------------------- kernels
@@ -204,8 +233,14 @@ def sphere_hit(g: PixelRays, c, r, light):
 
 def _sub(g: PixelRays, box) -> PixelRays:
     v0, v1, u0, u1 = box
-    return PixelRays(g.x[:, u0:u1], g.y[v0:v1], g.xx[:, u0:u1], g.yy[v0:v1], g.xy[v0:v1, u0:u1],
-                     g.dd[v0:v1, u0:u1])  # fmt: skip
+    return PixelRays(
+        g.x[:, u0:u1],
+        g.y[v0:v1],
+        g.xx[:, u0:u1],
+        g.yy[v0:v1],
+        g.xy[v0:v1, u0:u1],
+        g.dd[v0:v1, u0:u1],
+    )
 
 
 def round_cone_hit(g: PixelRays, a, b, ra, rb, light, sphere_boxes=None):
@@ -226,7 +261,6 @@ def round_cone_hit(g: PixelRays, a, b, ra, rb, light, sphere_boxes=None):
     u = axis / length
     sa = (ra - rb) / length
     ca2 = 1.0 - sa * sa
-    ca = math.sqrt(ca2)
     wu = -float(a @ u)  # (o - a).u with the camera centre o = 0
     du, da, dl = _lin(g, u), _lin(g, a), _lin(g, light)
     qa = _F(ca2) * g.dd - du * du
@@ -296,7 +330,8 @@ def quadric_hit(g: PixelRays, c, axes, semi, length, light):
     # n ~ G (t d - c): n.l = t d.(G l) - (G c).l ; |n|^2 = t^2 d^T G^2 d - 2 t d.(G^2 c) + |G c|^2
     g2 = gm @ gm
     nl = (t * _lin(g, gm @ light) - _F(gc @ light)) / np.sqrt(
-        (t * t) * _quad(g, g2) - _F(2.0) * t * _lin(g, g2 @ c) + _F(gc @ gc))
+        (t * t) * _quad(g, g2) - _F(2.0) * t * _lin(g, g2 @ c) + _F(gc @ gc)
+    )
     return t, nl, z
 
 
@@ -331,8 +366,12 @@ def sphere_box(view: View, c, r, *, clip: bool = True):
 
         kx0, kx1 = bounds(x)
         ky0, ky1 = bounds(y)
-        box = (math.floor(view.fy * ky0 + view.cy) - 1, math.ceil(view.fy * ky1 + view.cy) + 2,
-               math.floor(view.fx * kx0 + view.cx) - 1, math.ceil(view.fx * kx1 + view.cx) + 2)  # fmt: skip
+        box = (
+            math.floor(view.fy * ky0 + view.cy) - 1,
+            math.ceil(view.fy * ky1 + view.cy) + 2,
+            math.floor(view.fx * kx0 + view.cx) - 1,
+            math.ceil(view.fx * kx1 + view.cx) + 2,
+        )
     return _clip(view, box) if clip else box
 
 
@@ -351,8 +390,12 @@ def _union(boxes):
     boxes = [b for b in boxes if b is not None]
     if not boxes:
         return None
-    return (min(b[0] for b in boxes), max(b[1] for b in boxes), min(b[2] for b in boxes),
-            max(b[3] for b in boxes))  # fmt: skip
+    return (
+        min(b[0] for b in boxes),
+        max(b[1] for b in boxes),
+        min(b[2] for b in boxes),
+        max(b[3] for b in boxes),
+    )
 
 
 def hull_box(view: View, spheres) -> tuple[int, int, int, int] | None:
@@ -363,8 +406,14 @@ def hull_box(view: View, spheres) -> tuple[int, int, int, int] | None:
 
 def _window(rays: PixelRays, box) -> PixelRays:
     v0, v1, u0, u1 = box
-    return PixelRays(rays.x[:, u0:u1], rays.y[v0:v1], rays.xx[:, u0:u1], rays.yy[v0:v1],
-                     rays.xy[v0:v1, u0:u1], rays.dd[v0:v1, u0:u1])  # fmt: skip
+    return PixelRays(
+        rays.x[:, u0:u1],
+        rays.y[v0:v1],
+        rays.xx[:, u0:u1],
+        rays.yy[v0:v1],
+        rays.xy[v0:v1, u0:u1],
+        rays.dd[v0:v1, u0:u1],
+    )
 
 
 # ----------------------------------------------------------------------------- depth buffer
@@ -418,10 +467,22 @@ def _primitive_jobs(view: View, prims: CameraPrimitives, full_frame: bool):
 def cast_primitive(g: PixelRays, prims: CameraPrimitives, kind: int, i: int, light, sub=None):
     """(t, n.l, part) of one primitive over the rays ``g``; part is a scalar or an array."""
     if kind == 0:
-        t, nl = round_cone_hit(g, prims.cone_a[i], prims.cone_b[i], float(prims.cone_ra[i]),
-                               float(prims.cone_rb[i]), light, sub)  # fmt: skip
+        t, nl = round_cone_hit(
+            g,
+            prims.cone_a[i],
+            prims.cone_b[i],
+            float(prims.cone_ra[i]),
+            float(prims.cone_rb[i]),
+            light,
+            sub,
+        )
         return t, nl, prims.cone_part[i]
-    c, axes, semi, length = prims.q_centre[i], prims.q_axes[i], prims.q_semi[i], float(prims.q_length[i])
+    c, axes, semi, length = (
+        prims.q_centre[i],
+        prims.q_axes[i],
+        prims.q_semi[i],
+        float(prims.q_length[i]),
+    )
     t, nl, z = quadric_hit(g, c, axes, semi, length, light)
     part = prims.q_part[i]
     if prims.q_hair[i]:
@@ -431,8 +492,9 @@ def cast_primitive(g: PixelRays, prims: CameraPrimitives, kind: int, i: int, lig
     return t, nl, part
 
 
-def rasterize(view: View, prims: CameraPrimitives, light_cam, buf: Buffers, *,
-              full_frame: bool = False):  # fmt: skip
+def rasterize(
+    view: View, prims: CameraPrimitives, light_cam, buf: Buffers, *, full_frame: bool = False
+):
     """Depth-buffer all primitives into ``buf``; returns the box that was touched (or None).
 
     Each primitive is cast only inside the pixel box of its bounding spheres (``full_frame``:
@@ -498,8 +560,9 @@ def colour_table(base_rgb: np.ndarray) -> np.ndarray:
     return rgba.view(np.uint32).reshape(-1)
 
 
-def compose(background: np.ndarray, buf: Buffers, box, table: np.ndarray, *,
-            reset: bool = True) -> np.ndarray:  # fmt: skip
+def compose(
+    background: np.ndarray, buf: Buffers, box, table: np.ndarray, *, reset: bool = True
+) -> np.ndarray:
     """The background with the shaded body drawn over it (RGB uint8); clears the buffers in box."""
     img = background.copy()
     if box is None:
@@ -511,8 +574,10 @@ def compose(background: np.ndarray, buf: Buffers, box, table: np.ndarray, *,
     q += _F(0.5)
     idx = q.astype(np.int32)
     idx += lab.astype(np.int32) * SHADE_LEVELS
-    col = np.take(table, idx).view(np.uint8).reshape(v1 - v0, u1 - u0, 4)[..., :3]
-    cv2.copyTo(np.ascontiguousarray(col), (lab > 0).view(np.uint8), img[v0:v1, u0:u1])
+    col = cv2.cvtColor(
+        np.take(table, idx).view(np.uint8).reshape(v1 - v0, u1 - u0, 4), cv2.COLOR_RGBA2RGB
+    )
+    cv2.copyTo(col, (lab > 0).view(np.uint8), img[v0:v1, u0:u1])
     if reset:
         clear(buf, box)
     return img
@@ -525,4 +590,3 @@ def clear(buf: Buffers, box) -> None:
     buf.depth[v0:v1, u0:u1] = np.inf
     buf.label[v0:v1, u0:u1] = 0
     buf.nl[v0:v1, u0:u1] = 0.0
-

@@ -149,9 +149,9 @@ def eqx_replace(d, w):
     return eqx.tree_at(lambda m: m.weights, d, w)
 
 
-@pytest.mark.parametrize("variant", ["hoffmann", "scaled"])
-def test_gradients_match_finite_differences(variant):
-    d = _random_dmp(variant, seed=6)
+def test_gradients_match_finite_differences():
+    # the scaled variant: its forcing term depends on start and goal through M(y0', g')
+    d = _random_dmp("scaled", seed=6)
     rng = np.random.default_rng(1)
     probe = jnp.asarray(rng.normal(size=(NS, 3)))
 

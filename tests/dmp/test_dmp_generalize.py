@@ -12,7 +12,7 @@ import dmp
 Y0 = np.array([0.40, -0.20, 0.10])
 G = np.array([0.55, 0.25, 0.12])
 BUMP = np.array([0.05, 0.0, 0.15])
-N = 200
+N = 500  # the sizes of test_dmp_learning: compiled programs are shared
 
 
 def family(t, goal):
@@ -72,7 +72,7 @@ def test_gpr_mean_matches_a_numpy_gp_with_explicit_basis():
     ):
         ki = np.linalg.inv(kk)
         if h.shape[0]:
-            beta = np.linalg.solve(h @ ki @ h.T, h @ ki @ y)  # R&W eq. 2.41
+            beta = np.linalg.solve(h @ ki @ h.T, h @ ki @ y)  # R&W Sec. 2.7, explicit basis
             r = hs - h @ ki @ ks
             expect = ks @ ki @ y + r @ beta
         else:
@@ -107,7 +107,7 @@ def reach_library():
     t = np.linspace(0, 1, N)
     grid = G + np.stack(np.meshgrid(*[[-0.3, 0.0, 0.3]] * 3, indexing="ij"), -1).reshape(-1, 3)
     trajs = np.stack([family(t, g) for g in grid])
-    lib = dmp.learn_library(grid, np.tile(t, (27, 1)), trajs, num_basis=30)
+    lib = dmp.learn_library(grid, np.tile(t, (27, 1)), trajs, num_basis=50)
     return t, lib
 
 
@@ -129,7 +129,7 @@ def test_library_from_lists_equals_stacked(reach_library):
     t, lib = reach_library
     listed = dmp.learn_library(
         np.asarray(lib.queries[:3]), [t] * 3, [family(t, np.asarray(g)) for g in lib.goals[:3]],
-        num_basis=30,
+        num_basis=50,
     )  # fmt: skip
     np.testing.assert_allclose(listed.weights, lib.weights[:3], rtol=1e-9, atol=1e-9)
 
@@ -139,10 +139,10 @@ def test_bad_library_input(reach_library):
     with pytest.raises(ValueError, match=r"query must have shape \(3,\)"):
         dmp.generalize_lwr(lib, np.zeros(2))
     with pytest.raises(ValueError, match="3 queries but 2"):
-        dmp.learn_library(np.zeros((3, 1)), [t] * 2, [family(t, G)] * 2, num_basis=30)
+        dmp.learn_library(np.zeros((3, 1)), [t] * 2, [family(t, G)] * 2, num_basis=50)
     bad = family(t, G)
     bad[4, 0] = np.nan
     with pytest.raises(ValueError, match="example 1.*NaN"):
-        dmp.learn_library(np.zeros((2, 1)), [t, t], [family(t, G), bad], num_basis=30)
+        dmp.learn_library(np.zeros((2, 1)), [t, t], [family(t, G), bad], num_basis=50)
     with pytest.raises(ValueError, match="mean"):
         dmp.generalize_gpr(lib, G, mean="quadratic")

@@ -66,7 +66,7 @@ def test_fit_weights_match_numpy_least_squares_and_lwr():
     sw = np.sqrt(om)[:, None]
     np.testing.assert_allclose(w_ls, np.linalg.lstsq(design * sw, f * sw, rcond=None)[0],
                                rtol=1e-7, atol=1e-7)  # fmt: skip
-    for i in range(nb):  # Ijspeert 2013, eq. 2.14, basis by basis
+    for i in range(nb):  # Ijspeert 2013 LWR, basis by basis
         psi = np.exp(-h[i] * (x - c[i]) ** 2)
         expect = (om * psi * x) @ f / np.sum(om * psi * x * x)
         np.testing.assert_allclose(w_lwr[i], expect, rtol=1e-10)

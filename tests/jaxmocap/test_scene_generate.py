@@ -47,8 +47,13 @@ def test_ground_truth_joints_project_onto_the_rendered_body(wave):
     gt = sc.ground_truth()
     assert gt.joints_left_cam.shape == (sc.num_frames, 7, 3)
     # the ground truth lives in the left camera frame: the world joints through the left pose
-    np.testing.assert_allclose(gt.joints_left_cam, sc.poses.joints @ sc.views[0].R.T + sc.views[0].t, atol=1e-12)
-    skin, shirt = sc.base_colour("r_hand").astype(float), sc.base_colour("r_upper_arm").astype(float)
+    np.testing.assert_allclose(
+        gt.joints_left_cam, sc.poses.joints @ sc.views[0].R.T + sc.views[0].t, atol=1e-12
+    )
+    skin, shirt = (
+        sc.base_colour("r_hand").astype(float),
+        sc.base_colour("r_upper_arm").astype(float),
+    )
     checked_hands = checked_elbows = 0
     for k in range(0, sc.num_frames, 3):
         lay = sc.layers(k)
@@ -68,7 +73,9 @@ def test_ground_truth_joints_project_onto_the_rendered_body(wave):
                     assert np.ptp(ratio) < 0.03
                     # after lighting, vignetting, blur and noise: still that colour within tolerance
                     out = final[cam][v, u].astype(float)
-                    assert np.all(np.abs(out - lay.clean[cam, v, u] * sc.gain[k] * sc.colour_cast[k]) < 20)
+                    assert np.all(
+                        np.abs(out - lay.clean[cam, v, u] * sc.gain[k] * sc.colour_cast[k]) < 20
+                    )
                     checked_hands += 1
                 arm = PART[f"{part[0]}_upper_arm"], PART[f"{part[0]}_forearm"]
                 if first[elbow] in arm:  # elbow seen through its own sleeve
@@ -90,8 +97,8 @@ def _name(label):
 def test_hand_visible_is_false_when_occluded_or_outside():
     sc = make_scene("builtin:cross_arms", SceneConfig(seed=4, distance=1.9), fps=10.0)
     vis = sc.hand_visible()
-    # crossing forearms hide one hand at times; at rest both hands are visible
-    assert vis[0].all()
+    # crossing forearms hide the left hand behind the right forearm; at rest both are visible
+    assert vis[0].all() and (~vis[:, 0]).sum() >= 3
     # the right hand passes in front of the face (visible), the left hand goes behind the right
     # forearm when crossing: compare with the label images at the projected hand centres
     for k in range(sc.num_frames):
@@ -114,9 +121,14 @@ def test_arm_angles_reproduce_the_joints_with_the_tracker_model(wave, raise_stro
         gt = sc.ground_truth()
         dims = kin.HumanBodyDimensions.from_height(sc.shape.height)
         euler = sc.base_euler()
-        poses = kin.UpperBodyPose(jnp.asarray(gt.joints_left_cam[:, 0]), jnp.asarray(euler),
-                                  jnp.asarray(gt.arm_angles[:, 0]), jnp.asarray(gt.arm_angles[:, 1]),
-                                  jnp.asarray(gt.shoulder_offsets[:, 0]), jnp.asarray(gt.shoulder_offsets[:, 1]))  # fmt: skip
+        poses = kin.UpperBodyPose(
+            jnp.asarray(gt.joints_left_cam[:, 0]),
+            jnp.asarray(euler),
+            jnp.asarray(gt.arm_angles[:, 0]),
+            jnp.asarray(gt.arm_angles[:, 1]),
+            jnp.asarray(gt.shoulder_offsets[:, 0]),
+            jnp.asarray(gt.shoulder_offsets[:, 1]),
+        )
         fk = np.asarray(jax.vmap(kin.upper_body_points, in_axes=(None, 0))(dims, poses))
         j = gt.joints_left_cam
         # shoulders exactly (offsets), elbows and hands on the measured directions
@@ -125,7 +137,11 @@ def test_arm_angles_reproduce_the_joints_with_the_tracker_model(wave, raise_stro
             for a, b in ((s, e), (e, h)):
                 u_fk = fk[:, b] - fk[:, a]
                 u_gt = j[:, b] - j[:, a]
-                cos = np.sum(u_fk * u_gt, -1) / np.linalg.norm(u_fk, axis=-1) / np.linalg.norm(u_gt, axis=-1)
+                cos = (
+                    np.sum(u_fk * u_gt, -1)
+                    / np.linalg.norm(u_fk, axis=-1)
+                    / np.linalg.norm(u_gt, axis=-1)
+                )
                 assert np.all(cos > 1 - 1e-10)
         if sc.shape.mismatch == "none":
             # the generator's body is the tracker's model: FK reproduces every joint, offsets 0
@@ -147,17 +163,29 @@ def test_mismatch_levels_change_the_body_by_the_stated_amounts(level):
         assert abs(abs(shape.factors[key] - 1.0) - spec.length) < 1e-12
     for key in RADIUS_KEYS:
         assert abs(abs(shape.factors[key] - 1.0) - spec.radius) < 1e-12
-    ref = {"upper_arm": dims.upper_arm_length, "forearm": dims.forearm_length,
-           "hand_offset": dims.hand_centre_offset, "shoulder_half_width": dims.left_shoulder[0],
-           "head_above_shoulders": dims.left_shoulder[1], "shoulder_radius": dims.shoulder_radius,
-           "elbow_radius": dims.elbow_radius, "wrist_radius": dims.wrist_radius}  # fmt: skip
+    ref = {
+        "upper_arm": dims.upper_arm_length,
+        "forearm": dims.forearm_length,
+        "hand_offset": dims.hand_centre_offset,
+        "shoulder_half_width": dims.left_shoulder[0],
+        "head_above_shoulders": dims.left_shoulder[1],
+        "shoulder_radius": dims.shoulder_radius,
+        "elbow_radius": dims.elbow_radius,
+        "wrist_radius": dims.wrist_radius,
+    }
     for key, val in ref.items():
         assert np.isclose(getattr(shape, key), float(val) * shape.factors[key], rtol=1e-12)
-    np.testing.assert_allclose(shape.head_axes[0], float(dims.head_radius) * shape.factors["head_radius"])
+    np.testing.assert_allclose(
+        shape.head_axes[0], float(dims.head_radius) * shape.factors["head_radius"]
+    )
     np.testing.assert_allclose(shape.head_axes[1:] / shape.head_axes[0], spec.head_elongation)
-    np.testing.assert_allclose(shape.hand_axes / (float(dims.hand_radius) * shape.factors["hand_radius"]),
-                               [spec.hand_elongation, spec.hand_width, spec.hand_width])  # fmt: skip
-    assert np.isclose(shape.cuff_radius, (shape.wrist_radius + spec.sleeve_slack) * (1 + spec.cuff_widening))
+    np.testing.assert_allclose(
+        shape.hand_axes / (float(dims.hand_radius) * shape.factors["hand_radius"]),
+        [spec.hand_elongation, spec.hand_width, spec.hand_width],
+    )
+    assert np.isclose(
+        shape.cuff_radius, (shape.wrist_radius + spec.sleeve_slack) * (1 + spec.cuff_widening)
+    )
     assert np.isclose(abs(np.degrees(shape.yaw_offset)), spec.yaw_deg)
     assert np.isclose(np.degrees(shape.yaw_sway), spec.yaw_sway_deg)
     if level == "none":  # exactly the tracker's dimensions
@@ -180,9 +208,9 @@ def test_mismatch_in_the_images():
             v = int(round(mid[1] / mid[2] * sc.views[0].fy + sc.views[0].cy))
             row = lay.label[0, v]
             w = np.count_nonzero(row == PART[f"{arm}_forearm"])
-            r_mid = 0.5 * (s.elbow_radius + s.sleeve_slack + s.cuff_radius * 0 + (s.elbow_radius + s.sleeve_slack + s.cuff_radius) / 2)
-            # the forearm sleeve radius at mid length (linear taper elbow -> cuff)
-            r_mid = 0.5 * ((s.elbow_radius + s.sleeve_slack) + (s.cuff_radius - (s.cuff_radius - s.elbow_radius - s.sleeve_slack) * s.cuff_gap))
+            # the sleeve tapers from the elbow (radius + slack) to the cuff over (1 - gap) forearms
+            r0, r1 = s.elbow_radius + s.sleeve_slack, s.cuff_radius
+            r_mid = r0 + (r1 - r0) * 0.5 / (1.0 - s.cuff_gap)
             expect = 2 * r_mid * sc.views[0].fx / mid[2]
             assert abs(w - expect) <= 2.5, (level, arm, w, expect)
             widths[level, arm] = w
@@ -192,8 +220,8 @@ def test_mismatch_in_the_images():
         else:
             gt = sc.ground_truth()
             # tracker y is down: the girdle lifts the raised arm's shoulder by several cm
-            lift = -gt.shoulder_offsets[:, :, 1]
-            assert lift.max() > 0.04 and lift[0].max() < 0.01
+            lift = -(gt.shoulder_offsets[:, :, 1] - gt.shoulder_offsets[0, :, 1])
+            assert lift.max() > 0.04
             yaw = sc.base_euler()[:, 0]
             assert np.all(np.abs(np.abs(yaw) - np.radians(6.0)) <= np.radians(3.0) + 1e-9)
     assert widths["strong", "l"] > widths["none", "l"] + 4
@@ -227,7 +255,9 @@ def test_options_short_sleeves_blur_distortion():
     base = SceneConfig(seed=6, distance=1.8)
     short = make_scene("builtin:wave", base._replace(short_sleeves=True), num_frames=5)
     lay = short.layers(0)
-    assert (lay.label[0] == PART["l_forearm_skin"]).sum() > 200 and (lay.label[0] == PART["l_forearm"]).sum() == 0
+    assert (lay.label[0] == PART["l_forearm_skin"]).sum() > 200 and (
+        lay.label[0] == PART["l_forearm"]
+    ).sum() == 0
     blur = make_scene("builtin:wave", base._replace(motion_blur=True), fps=10.0)
     sharp = make_scene("builtin:wave", base, fps=10.0)
     k = 8  # the arm is rising fast

@@ -28,8 +28,11 @@ def test_minimum_jerk_is_the_boundary_quintic():
     # here as a linear system (independent of the closed form in the code)
     rows = []
     for x in (0.0, 1.0):
-        rows += [[x**k for k in range(6)], [k * x ** (k - 1) if k else 0 for k in range(6)],
-                 [k * (k - 1) * x ** (k - 2) if k > 1 else 0 for k in range(6)]]  # fmt: skip
+        rows += [
+            [x**k for k in range(6)],
+            [k * x ** (k - 1) if k else 0 for k in range(6)],
+            [k * (k - 1) * x ** (k - 2) if k > 1 else 0 for k in range(6)],
+        ]
     coef = np.linalg.solve(np.array(rows, float), np.array([0, 0, 0, 1, 0, 0], float))
     np.testing.assert_allclose(s, np.polyval(coef[::-1], tau), atol=1e-12)
     assert minimum_jerk(-1.0) == 0.0 and minimum_jerk(2.0) == 1.0
@@ -60,14 +63,26 @@ def test_arm_directions_closed_form_cases():
 def test_arm_directions_round_trip_and_mirror():
     rng = np.random.default_rng(3)
     n = 500
-    ang = np.radians(np.stack([rng.uniform(-40, 140, n), rng.uniform(10, 170, n),
-                               rng.uniform(-90, 90, n), rng.uniform(5, 145, n)], -1))  # fmt: skip
+    ang = np.radians(
+        np.stack(
+            [
+                rng.uniform(-40, 140, n),
+                rng.uniform(10, 170, n),
+                rng.uniform(-90, 90, n),
+                rng.uniform(5, 145, n),
+            ],
+            -1,
+        )
+    )
     for side in (1.0, -1.0):
         up, fo = arm_directions(ang, side)
         np.testing.assert_allclose(np.linalg.norm(up, axis=-1), 1.0, atol=1e-12)
         np.testing.assert_allclose(np.linalg.norm(fo, axis=-1), 1.0, atol=1e-12)
-        np.testing.assert_allclose(np.degrees(np.arccos(np.clip(np.sum(up * fo, -1), -1, 1))),
-                                   np.degrees(ang[:, 3]), atol=1e-6)  # fmt: skip
+        np.testing.assert_allclose(
+            np.degrees(np.arccos(np.clip(np.sum(up * fo, -1), -1, 1))),
+            np.degrees(ang[:, 3]),
+            atol=1e-6,
+        )
         back = arm_angles_from_directions(up, fo, side)
         np.testing.assert_allclose(back, ang, atol=1e-7)
     # left arm = mirror image of the right arm in x
@@ -90,7 +105,9 @@ def test_builtin_motion_is_a_recording(name):
     assert np.all(np.isfinite(rec.positions))
     idx = {k: i for i, k in enumerate(rec.names)}
     for s in "lr":
-        sh, el, wr, ha = (rec.positions[:, idx[f"{s}_{j}"]] for j in ("shoulder", "elbow", "wrist", "hand"))
+        sh, el, wr, ha = (
+            rec.positions[:, idx[f"{s}_{j}"]] for j in ("shoulder", "elbow", "wrist", "hand")
+        )
         # bone lengths constant over time and equal to Winter's fractions of the height
         np.testing.assert_allclose(np.linalg.norm(el - sh, axis=-1), UPPER_ARM * h, rtol=1e-12)
         np.testing.assert_allclose(np.linalg.norm(wr - el, axis=-1), FOREARM * h, rtol=1e-12)
@@ -120,7 +137,9 @@ def test_any_frame_count_and_rate_repeats_the_cycle():
     rec = builtin_motion("builtin:wave", num_frames=7, fps=13.0)
     assert rec.num_frames == 7 and rec.fps == 13.0
     t = np.array([0.3, 1.7, 2.9])
-    np.testing.assert_allclose(builtin_arm_angles("wave", t), builtin_arm_angles("wave", t + period), atol=1e-12)
+    np.testing.assert_allclose(
+        builtin_arm_angles("wave", t), builtin_arm_angles("wave", t + period), atol=1e-12
+    )
     long = builtin_motion("wave", num_frames=400, fps=50.0)
     assert long.num_frames == 400 and np.all(np.isfinite(long.positions))
 
@@ -136,7 +155,9 @@ def test_wave_moves_the_right_forearm_above_the_elbow():
     assert x.max() - x.min() > 0.15
     assert np.sum(np.abs(np.diff(np.sign(np.diff(x))))) >= 8
     # the left arm stays at rest
-    np.testing.assert_allclose(rec.positions[:, idx["l_hand"]] - rec.positions[0, idx["l_hand"]], 0.0, atol=1e-12)
+    np.testing.assert_allclose(
+        rec.positions[:, idx["l_hand"]] - rec.positions[0, idx["l_hand"]], 0.0, atol=1e-12
+    )
 
 
 def test_cross_arms_passes_in_front_of_face_and_body():
@@ -161,7 +182,9 @@ def test_shoulders_rise_with_the_arms():
         assert z.max() - z[0] > 0.04  # the girdle lifts the shoulder by several centimetres
         assert abs(z[-1] - z[0]) < 1e-3
         # the clavicle keeps its length (rotation about the sternoclavicular pivot)
-        d = np.linalg.norm(rec.positions[:, idx[f"{s}_shoulder"]] - rec.positions[:, idx[f"{s}_clavicle"]], axis=-1)
+        d = np.linalg.norm(
+            rec.positions[:, idx[f"{s}_shoulder"]] - rec.positions[:, idx[f"{s}_clavicle"]], axis=-1
+        )
         np.testing.assert_allclose(d, d[0], rtol=1e-12)
 
 
@@ -174,4 +197,6 @@ def test_builtin_errors():
         builtin_motion("wave", num_frames=0)
     with pytest.raises(ValueError, match="height"):
         builtin_motion("wave", height=3.5)
-    assert math.isclose(builtin_period("builtin:raise-both-arms"), builtin_period("raise_both_arms"))
+    assert math.isclose(
+        builtin_period("builtin:raise-both-arms"), builtin_period("raise_both_arms")
+    )

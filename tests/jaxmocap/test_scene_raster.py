@@ -80,25 +80,34 @@ def _rays(rng, centre, spread, n):
 # ----------------------------------------------------------------------------- kernels
 
 
-@pytest.mark.parametrize("case", [
-    (np.array([0.05, -0.1, 2.0]), np.array([0.25, 0.15, 1.8]), 0.06, 0.035),   # tapered, oblique
-    (np.array([-0.1, 0.0, 2.2]), np.array([-0.1, 0.3, 2.2]), 0.04, 0.04),      # cylinder-like
-    (np.array([0.0, 0.0, 1.9]), np.array([0.02, 0.01, 2.25]), 0.05, 0.03),     # along the view
-    (np.array([0.1, 0.1, 2.0]), np.array([0.1, 0.16, 2.05]), 0.03, 0.07),      # short, flaring
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "case",
+    [
+        (np.array([0.05, -0.1, 2.0]), np.array([0.25, 0.15, 1.8]), 0.06, 0.035),  # tapered, oblique
+        (np.array([-0.1, 0.0, 2.2]), np.array([-0.1, 0.3, 2.2]), 0.04, 0.04),  # cylinder-like
+        (np.array([0.0, 0.0, 1.9]), np.array([0.02, 0.01, 2.25]), 0.05, 0.03),  # along the view
+        (np.array([0.1, 0.1, 2.0]), np.array([0.1, 0.16, 2.05]), 0.03, 0.07),  # short, flaring
+    ],
+)
 def test_round_cone_first_hit_matches_ray_marching(case):
     a, b, ra, rb = case
     rng = np.random.default_rng(0)
     mid = 0.5 * (a + b)
     proj = [p[:2] / p[2] for p in (a, b, mid)]
-    spread = 1.2 * (max(np.abs(proj[0] - proj[2]).max(), np.abs(proj[1] - proj[2]).max())
-                    + max(ra / a[2], rb / b[2]))  # fmt: skip
+    spread = 1.2 * (
+        max(np.abs(proj[0] - proj[2]).max(), np.abs(proj[1] - proj[2]).max())
+        + max(ra / a[2], rb / b[2])
+    )
     x, y = _rays(rng, mid, spread, 24)
     g = pixel_rays(x, y)
     light = np.array([0.3, -0.5, -0.8]) / np.linalg.norm([0.3, -0.5, -0.8])
     with np.errstate(invalid="ignore", divide="ignore"):
         t, nl = round_cone_hit(g, a, b, ra, rb, light)
-    d = np.stack(np.broadcast_arrays(g.x, g.y, np.ones_like(g.dd)), -1).reshape(-1, 3).astype(np.float64)
+    d = (
+        np.stack(np.broadcast_arrays(g.x, g.y, np.ones_like(g.dd)), -1)
+        .reshape(-1, 3)
+        .astype(np.float64)
+    )
     # the sdf is the exact distance to the hull outside it (the hull is the union of the
     # interpolated spheres), so sphere tracing finds the first hit
     ref = sphere_trace(d, lambda p: round_cone_sdf(p, a, b, ra, rb)[0], 1.0, 3.0)
@@ -145,7 +154,11 @@ def test_quadric_first_hit_matches_ray_marching(length):
             return (loc[:, 0] ** 2 + loc[:, 1] ** 2 <= 1) & (z >= 0) & (z <= length)
         return np.sum(loc**2, axis=-1) <= 1
 
-    d = np.stack(np.broadcast_arrays(g.x, g.y, np.ones_like(g.dd)), -1).reshape(-1, 3).astype(np.float64)
+    d = (
+        np.stack(np.broadcast_arrays(g.x, g.y, np.ones_like(g.dd)), -1)
+        .reshape(-1, 3)
+        .astype(np.float64)
+    )
     ref = march(d, inside, 1.0, 3.2)
     t = t.reshape(-1).astype(np.float64)
     both = np.isfinite(ref) & np.isfinite(t)
@@ -213,18 +226,26 @@ def test_hand_in_front_of_the_face_shows_the_hand(cross_scene):
     joints = sc.joints_camera(0)
     head, rhand = joints[:, 0], joints[:, 6]
     # frames where the right hand centre is in front of the face, near the head's line of sight
-    lat = np.linalg.norm(head[:, :2] / head[:, 2:] - rhand[:, :2] / rhand[:, 2:], axis=-1) * sc.views[0].fx
+    lat = (
+        np.linalg.norm(head[:, :2] / head[:, 2:] - rhand[:, :2] / rhand[:, 2:], axis=-1)
+        * sc.views[0].fx
+    )
     front = np.flatnonzero((lat < 15) & (rhand[:, 2] < head[:, 2] - 0.1))
     assert front.size >= 5
     k = int(front[front.size // 2])
     lay = sc.layers(k)
-    u, v = np.rint(head[k, :2] / head[k, 2] * [sc.views[0].fx, sc.views[0].fy] + [sc.views[0].cx, sc.views[0].cy]).astype(int)
+    u, v = np.rint(
+        head[k, :2] / head[k, 2] * [sc.views[0].fx, sc.views[0].fy]
+        + [sc.views[0].cx, sc.views[0].cy]
+    ).astype(int)
     assert lay.label[0, v, u] in (PART["r_hand"], PART["r_forearm"], PART["r_forearm_skin"])
     assert lay.depth[0, v, u] < head[k, 2] - sc.shape.head_axes[1]
     # at rest (first frame) the same pixel shows the face
     rest = sc.layers(0)
     h0 = joints[0, 0]
-    u, v = np.rint(h0[:2] / h0[2] * [sc.views[0].fx, sc.views[0].fy] + [sc.views[0].cx, sc.views[0].cy]).astype(int)
+    u, v = np.rint(
+        h0[:2] / h0[2] * [sc.views[0].fx, sc.views[0].fy] + [sc.views[0].cx, sc.views[0].cy]
+    ).astype(int)
     assert rest.label[0, v, u] == PART["head"]
     np.testing.assert_allclose(rest.depth[0, v, u], h0[2] - sc.shape.head_axes[1], atol=5e-3)
 
@@ -247,7 +268,14 @@ def test_crossed_forearms_right_in_front(cross_scene):
     g = pixel_rays(x, y)
     ti = np.flatnonzero(prims.q_part == PART["torso"])[0]
     with np.errstate(invalid="ignore", divide="ignore"):
-        tt, _, _ = quadric_hit(g, prims.q_centre[ti], prims.q_axes[ti], prims.q_semi[ti], float(prims.q_length[ti]), np.array([0, 0, -1.0]))
+        tt, _, _ = quadric_hit(
+            g,
+            prims.q_centre[ti],
+            prims.q_axes[ti],
+            prims.q_semi[ti],
+            float(prims.q_length[ti]),
+            np.array([0, 0, -1.0]),
+        )
     t_torso = np.diag(tt)
     d_arm = lay.depth[0, vs[sel], us[sel]]
     ok = np.isfinite(t_torso)

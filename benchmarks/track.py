@@ -1,0 +1,212 @@
+"""Tracking accuracy and speed of the whole capture chain on rendered recordings with ground truth.
+
+Recordings: built-in motions rendered with ``--mismatch mild`` and a cluttered room at 30 Hz (one
+with fast motion, one with a hand passing the face), the same subsampled to 15 Hz, and a static
+pose. Every metric is reported as mean and std over seeds. Ablations switch one technique of paper
+A off at a time (product fusion, constant noise, static shoulder, no IK sampling).
+
+Timing: block_until_ready on every call, compile time reported apart from run time.
+
+Usage: python benchmarks/track.py [--quick] [--json PATH] [--plots DIR] [--seeds N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import sys
+import tempfile
+import time
+
+
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import jax.random as jr  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxmocap._capture import CaptureModel, _capture_init_jit, capture_sequence, capture_step  # noqa: E402
+from jaxmocap._recording import open_recording  # noqa: E402
+from jaxmocap.scene import SceneConfig, render_recording  # noqa: E402
+from jaxmocap.tracker import TrackerConfig  # noqa: E402
+
+
+MOTIONS = ("wave", "circle", "arms_crossing")
+ABLATIONS = {
+    "full": {},
+    "product_fusion": {"fusion": "product"},
+    "constant_noise": {"noise": "constant"},
+    "static_shoulder": {"shoulder": "static"},
+    "no_ik_sampling": {"ik_sampling": False},
+}
+
+
+def _render(tmp: pathlib.Path, motion: str, frames: int, seed: int, fps: float = 30.0):
+    out = tmp / f"{motion}_{frames}_{seed}"
+    if not out.exists():
+        render_recording(f"builtin:{motion}", out, SceneConfig(mismatch="mild", seed=seed), num_frames=frames, fps=fps)
+    rec = open_recording(out)
+    lefts, rights = rec.read_all()
+    shirt = json.loads((out / "scene.json").read_text())["colours_rgb"]["shirt"]
+    return rec, lefts, rights, shirt
+
+
+def _run(model, lefts, rights, key):
+    """Whole sequence as one scan: returns (frames, compile_s, run_s)."""
+    k0, k1 = jr.split(key)
+    state = _capture_init_jit(model, jnp.asarray(lefts[0]), jnp.asarray(rights[0]), key=k0)
+    fn = jax.jit(capture_sequence)
+    t0 = time.perf_counter()
+    compiled = fn.lower(model, state, jnp.asarray(lefts), jnp.asarray(rights), key=k1).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    _, out = compiled(model, state, jnp.asarray(lefts), jnp.asarray(rights), key=k1)
+    jax.block_until_ready(out)
+    run_s = time.perf_counter() - t0
+    return jax.tree_util.tree_map(np.asarray, out), compile_s, run_s
+
+
+def _metrics(out, gt_joints, idx=None):
+    gt = gt_joints if idx is None else gt_joints[idx]
+    el = np.linalg.norm(out.elbows - gt[:, [2, 5]], axis=-1) * 1000
+    ha = np.linalg.norm(out.hands - gt[:, [3, 6]], axis=-1) * 1000
+    worst = el.max(axis=1)
+    below = np.nonzero(worst < 50.0)[0]
+    return {
+        "elbow_err_mm_mean": float(el.mean()),
+        "elbow_err_mm_p95": float(np.percentile(el, 95)),
+        "hand_err_mm_mean": float(ha.mean()),
+        "fail_frac": float(np.mean(el > 100.0)),
+        "init_frames": int(below[0]) if len(below) else int(len(worst)),
+    }, el
+
+
+def _mean_std(values):
+    a = np.asarray(values, dtype=float)
+    return {"mean": float(a.mean()), "std": float(a.std())}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short recordings, 2 seeds, fewer particle counts")
+    ap.add_argument("--json", metavar="PATH")
+    ap.add_argument("--plots", metavar="DIR")
+    ap.add_argument("--seeds", type=int, default=None, help="number of seeds (default 5, quick 2)")
+    ap.add_argument("--data", metavar="DIR", help="where to render the recordings (default: a temp dir)")
+    args = ap.parse_args(argv)
+    seeds = args.seeds or (2 if args.quick else 5)
+    frames = 40 if args.quick else 120
+    tmp = pathlib.Path(args.data or tempfile.mkdtemp(prefix="jaxmocap_track_"))
+    tmp.mkdir(parents=True, exist_ok=True)
+
+    results: dict = {"frames_per_recording": frames, "seeds": seeds, "motions": list(MOTIONS)}
+    per_ablation: dict = {name: {"elbow": [], "hand": [], "init": [], "fail": [], "p95": []} for name in ABLATIONS}
+    compile_times, run_rates, ratio_15_30 = [], [], []
+    curves = {}
+    for motion in MOTIONS:
+        for seed in range(seeds):
+            rec, lefts, rights, shirt = _render(tmp, motion, frames, seed)
+            gt = rec.ground_truth.joints_left_cam
+            for name, change in ABLATIONS.items():
+                if args.quick and name != "full" and seed > 0:
+                    continue
+                model = CaptureModel.create(rec.rig, shirt_rgb=shirt, config=TrackerConfig(**change))
+                out, cs, rs = _run(model, lefts, rights, jr.key(seed))
+                m, el = _metrics(out, gt)
+                for k, key in (("elbow", "elbow_err_mm_mean"), ("hand", "hand_err_mm_mean"),
+                               ("init", "init_frames"), ("fail", "fail_frac"), ("p95", "elbow_err_mm_p95")):  # fmt: skip
+                    per_ablation[name][k].append(m[key])
+                if name == "full":
+                    compile_times.append(cs)
+                    run_rates.append(len(lefts) / rs)
+                    if seed == 0:
+                        curves[motion] = (out, el)
+                    out15, _, _ = _run(model, lefts[::2], rights[::2], jr.key(seed))
+                    m15, _ = _metrics(out15, gt, slice(None, None, 2))
+                    ratio_15_30.append(m15["elbow_err_mm_mean"] / max(m["elbow_err_mm_mean"], 1e-9))
+                    if seed == 0:
+                        curves[motion + "_15hz"] = (out15, None)
+                elif seed == 0:
+                    curves[f"{motion}_{name}"] = (out, el)
+    full = per_ablation["full"]
+    results.update({
+        "elbow_err_mm_mean": float(np.mean(full["elbow"])),
+        "elbow_err_mm_p95": float(np.mean(full["p95"])),
+        "hand_err_mm_mean": float(np.mean(full["hand"])),
+        "fail_frac": float(np.mean(full["fail"])),
+        "init_frames": int(np.max(full["init"])),
+        "err_15hz_over_30hz": float(np.mean(ratio_15_30)),
+        "fps_batch": float(np.mean(run_rates)),
+        "compile_s": float(np.mean(compile_times)),
+        "over_seeds": {k: _mean_std(v) for k, v in full.items()},
+        "ablations": {name: {"elbow_err_mm_mean": _mean_std(v["elbow"]), "hand_err_mm_mean": _mean_std(v["hand"]),
+                             "init_frames": _mean_std(v["init"]), "fail_frac": _mean_std(v["fail"])}
+                      for name, v in per_ablation.items()},  # fmt: skip
+    })
+
+    # static pose: std of the estimated angles while the person does not move
+    rec, lefts, rights, shirt = _render(tmp, "static", frames, 0)
+    model = CaptureModel.create(rec.rig, shirt_rgb=shirt)
+    out, _, _ = _run(model, lefts, rights, jr.key(0))
+    settle = min(10, frames // 4)
+    results["static_std_rad"] = np.asarray(out.arm_angles[settle:]).std(axis=0).mean(axis=0).tolist()
+
+    # online: one frame at a time through the jitted step
+    step = jax.jit(capture_step)
+    state = _capture_init_jit(model, jnp.asarray(lefts[0]), jnp.asarray(rights[0]), key=jr.key(1))
+    state, o = step(model, state, jnp.asarray(lefts[0]), jnp.asarray(rights[0]), key=jr.key(2))
+    jax.block_until_ready(o)
+    times = []
+    for k in range(1, min(len(lefts), 30)):
+        t0 = time.perf_counter()
+        state, o = step(model, state, jnp.asarray(lefts[k]), jnp.asarray(rights[k]), key=jr.fold_in(jr.key(3), k))
+        jax.block_until_ready(o)
+        times.append(time.perf_counter() - t0)
+    results["online_ms_per_frame"] = float(np.median(times) * 1000)
+
+    # particle counts
+    counts = (150, 500) if args.quick else (150, 500, 1000)
+    rec, lefts, rights, shirt = _render(tmp, "wave", frames, 0)
+    results["particles_fps"] = {}
+    for p in counts:
+        model = CaptureModel.create(rec.rig, shirt_rgb=shirt, config=TrackerConfig(num_particles=p))
+        _, _, rs = _run(model, lefts, rights, jr.key(0))
+        results["particles_fps"][str(p)] = len(lefts) / rs
+    results["paper"] = {"fps": 15, "particles": 150, "runs": 4}
+    results["machine"] = f"{os.cpu_count()} cores, jax {jax.__version__}, XLA_FLAGS={os.environ.get('XLA_FLAGS', '')}"
+
+    if args.plots:
+        _plots(pathlib.Path(args.plots), curves, tmp, frames)
+    print(json.dumps(results, indent=2))
+    if args.json:
+        pathlib.Path(args.json).write_text(json.dumps(results, indent=2))
+    return results
+
+
+def _plots(out: pathlib.Path, curves, tmp, frames):
+    from jaxmocap import _plots as plots
+
+    out.mkdir(parents=True, exist_ok=True)
+    motion = MOTIONS[0]
+    full, _ = curves[motion]
+    for name, fig in (("product_fusion", "fig2_prioritized_fusion"), ("constant_noise", "fig3_adaptive_noise"),
+                      ("static_shoulder", "fig5_adaptive_shoulder"), ("no_ik_sampling", "fig8_ik_sampling")):  # fmt: skip
+        if f"{motion}_{name}" not in curves:
+            continue
+        other, _ = curves[f"{motion}_{name}"]
+        plots.plot_error_curves(out / f"{fig}.png", {
+            "with (right arm)": (full.distance_error[:, 1] * 1000, full.edge_error[:, 1]),
+            f"{name.replace('_', ' ')} (right arm)": (other.distance_error[:, 1] * 1000, other.edge_error[:, 1]),
+        }, title=f"{motion}: solid with the technique, dashed {name.replace('_', ' ')}")  # fmt: skip
+    out15, _ = curves[motion + "_15hz"]
+    rec = open_recording(tmp / f"{motion}_{frames}_0")
+    plots.plot_arm_angles(out / "fig10_11_arm_angles.png", rec.fps, full.arm_angles, truth=rec.ground_truth.arm_angles,
+                          other=out15.arm_angles, other_fps=rec.fps / 2, label="30 Hz")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
