@@ -35,13 +35,19 @@ from jaxmocap.scene._raster import compose, rasterize, to_camera  # noqa: E402
 
 
 def _rate(scene, frames, *, full_frame=False, repeats=1):
-    best = np.inf
+    """(stereo frames per wall-clock second, per CPU second of this process), best of repeats.
+
+    The CPU-time rate is the one to compare across runs on a shared machine: it does not count
+    the time the process waits for a core (OpenCV may use two threads; their time is summed).
+    """
+    best, best_cpu = np.inf, np.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k in frames:
             scene.frame(k, full_frame=full_frame)
         best = min(best, time.perf_counter() - t0)
-    return len(frames) / best
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return len(frames) / best, len(frames) / best_cpu
 
 
 def _stages(scene, frames):
@@ -94,9 +100,9 @@ def main(argv=None):
         setup = time.perf_counter() - t0
         frames = list(np.linspace(0, scene.num_frames - 1, n).astype(int))
         scene.frame(frames[0])  # warm-up
-        fps = _rate(scene, frames, repeats=1 if args.quick else 2)
+        fps, fps_cpu = _rate(scene, frames, repeats=1 if args.quick else 2)
         peer_frames = frames[:: max(1, len(frames) // n_peer)][:n_peer]
-        fps_peer = _rate(scene, peer_frames, full_frame=True)
+        fps_peer, fps_peer_cpu = _rate(scene, peer_frames, full_frame=True)
         same = all(
             np.array_equal(a, b)
             for k in peer_frames[:2]
@@ -110,8 +116,11 @@ def main(argv=None):
                 "mismatch": level,
                 "short_sleeves": short,
                 "stereo_frames_per_s": fps,
+                "stereo_frames_per_cpu_s": fps_cpu,
                 "naive_full_frame_stereo_frames_per_s": fps_peer,
+                "naive_full_frame_stereo_frames_per_cpu_s": fps_peer_cpu,
                 "speedup_vs_naive": fps / fps_peer,
+                "speedup_vs_naive_cpu": fps_cpu / fps_peer_cpu,
                 "identical_to_naive": bool(same),
                 "setup_s": setup,
                 "body_pixel_fraction": cover,
@@ -119,8 +128,9 @@ def main(argv=None):
             }
         )
         print(
-            f"{motion:24s} {level:6s} short={short!s:5s}  {fps:6.1f} stereo fps   "
-            f"naive {fps_peer:5.2f} fps   x{fps / fps_peer:5.1f}   identical={same}   "
+            f"{motion:24s} {level:6s} short={short!s:5s}  {fps:6.1f} stereo fps "
+            f"({fps_cpu:5.1f} per CPU s)   naive {fps_peer:5.2f} fps ({fps_peer_cpu:5.2f})   "
+            f"x{fps / fps_peer:5.1f}   identical={same}   "
             f"cast {stages['ray_casting_ms']:.1f} ms  compose {stages['compositing_ms']:.1f} ms  "
             f"post {stages['post_ms']:.1f} ms  (setup {setup:.2f} s)"
         )
@@ -144,8 +154,11 @@ def main(argv=None):
         f"rendering {end_to_end['render_only_fps']:.1f} stereo fps"
     )
     mean_fps = float(np.mean([r["stereo_frames_per_s"] for r in results]))
+    mean_cpu = float(np.mean([r["stereo_frames_per_cpu_s"] for r in results]))
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(
-        f"mean {mean_fps:.1f} stereo frames/s (target >= 20), "
+        f"mean {mean_fps:.1f} stereo frames/s wall clock, {mean_cpu:.1f} per CPU second "
+        f"(target >= 20; load average {load:.1f} on {os.cpu_count()} cores), "
         f"{np.mean([r['speedup_vs_naive'] for r in results]):.1f}x the naive full-frame peer"
     )
     out = {
@@ -158,6 +171,8 @@ def main(argv=None):
         "image": "640x480 stereo",
         "target_stereo_fps": 20.0,
         "mean_stereo_fps": mean_fps,
+        "mean_stereo_fps_per_cpu_s": mean_cpu,
+        "load_average_1min": load,
         "cases": results,
         "end_to_end": end_to_end,
     }

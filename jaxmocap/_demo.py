@@ -45,6 +45,41 @@ def _tracking_errors(res, gt) -> dict:
     }
 
 
+def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
+    """Learn a DMP from the tracked right-hand path and reach a goal 10 cm further out."""
+    import dmp
+
+    from . import _plots
+
+    hand = res.joints[:, 6].astype(np.float64)
+    t = np.arange(len(hand)) / res.fps
+    model = dmp.learn_dmp(t, hand, num_basis=min(30, len(hand) // 2))
+    demo = dmp.rollout(model, num_steps=len(hand))
+    goal = hand[-1] + np.array([0.10, -0.05, 0.0])
+    reach = dmp.rollout(model, goal=goal, num_steps=len(hand))
+    y_demo, y_new = np.asarray(demo.y), np.asarray(reach.y)
+    rows = np.concatenate([np.asarray(reach.t)[:, None], y_new], axis=1)
+    np.savetxt(out / "dmp_reach.csv", rows, delimiter=",", header="time_s,x_m,y_m,z_m", comments="", fmt="%.6g")
+    plt = _plots._mpl()
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
+    for k, name in enumerate("xyz"):
+        axes[k].plot(t, hand[:, k], "k:", label="tracked hand")
+        axes[k].plot(np.asarray(demo.t), y_demo[:, k], "-", label="DMP, demonstrated goal")
+        axes[k].plot(np.asarray(reach.t), y_new[:, k], "--", label="DMP, new goal")
+        axes[k].set_title(f"right hand {name} (left camera frame)")
+        axes[k].set_xlabel("time [s]")
+        axes[k].set_ylabel("m")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(figs / "dmp_reach.png", dpi=90)
+    plt.close(fig)
+    return {
+        "reproduction_rmse_mm": float(np.sqrt(np.mean((y_demo - hand) ** 2)) * 1000),
+        "new_goal_err_mm": float(np.linalg.norm(y_new[-1] - goal) * 1000),
+        "variant": model.variant,
+    }
+
+
 def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) -> int:
     from . import _plots
     from ._capture import track
@@ -95,11 +130,19 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
          "right arm": (res.distance_error[:, 1] * 1000, res.edge_error[:, 1])},
         title="distance and edge error of the estimate per frame")  # fmt: skip
 
+    # 4. a reaching DMP learned from the tracked right hand, sent to a new goal
+    t0 = time.perf_counter()
+    summary["dmp"] = _dmp_stage(out, figs, res)
+    timings["dmp_s"] = time.perf_counter() - t0
+
     summary["timings_s"] = timings
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     t = summary["tracking"]
     print(f"jaxmocap demo -> {out}")
     print(f"  tracking   {t['frames']} frames  elbow {t['elbow_err_mm_mean']:.1f} mm (p95 "
           f"{t['elbow_err_mm_p95']:.1f})  hand {t['hand_err_mm_mean']:.1f} mm  fail {100 * t['fail_frac']:.1f} %")  # fmt: skip
+    d = summary["dmp"]
+    print(f"  dmp        reproduction {d['reproduction_rmse_mm']:.2f} mm RMSE, new goal reached within "
+          f"{d['new_goal_err_mm']:.2f} mm")
     print(f"  time       render {timings['render_s']:.1f} s, track {timings['track_s']:.1f} s (incl. compile)")
     return 0

@@ -542,8 +542,20 @@ def robot_model(
 # ----------------------------------------------------------------------------- the mapping
 
 
+def mmm_frames_needed(robot: RobotModel) -> tuple[str, ...]:
+    """The MMM frames :func:`map_configuration` and the TCP targets read, sorted."""
+    frames = {f for pair in robot.group_frames for f in pair}
+    for arm in robot.arms:
+        frames.update((arm.mmm_frames[0], arm.mmm_frames[3], arm.mmm_frames[4]))
+    return tuple(sorted(frames))
+
+
 def map_configuration(
-    robot: RobotModel, mmm_tree: KinematicTree, q_mmm: Float[Array, " Jm"]
+    robot: RobotModel,
+    mmm_tree: KinematicTree,
+    q_mmm: Float[Array, " Jm"],
+    poses: Float[Array, "F 4 4"] | None = None,
+    zero_poses: Float[Array, "F 4 4"] | None = None,
 ) -> Float[Array, " J"]:
     """The robot reference configuration sigma-hat of one MMM configuration (before Eq. 2).
 
@@ -555,6 +567,8 @@ def map_configuration(
         robot: the compiled robot.
         mmm_tree: the MMM model tree the configuration belongs to (any height).
         q_mmm: MMM joint values in the order of ``mmm_tree.joint_names``.
+        poses, zero_poses: the MMM poses of :func:`mmm_frames_needed` at ``q_mmm`` and at zero,
+            when the caller has them (computed here otherwise).
 
     Returns:
         Robot joint values in the order of ``robot.joint_names``.
@@ -564,9 +578,12 @@ def map_configuration(
         mi = jnp.asarray([mmm_tree.joint_index(n) for n in robot.linear_mmm])
         q = q.at[jnp.asarray(robot.linear_robot)].set(robot.linear_sign * q_mmm[mi] + robot.linear_offset)
     if robot.group_robot:
-        frames = tuple(sorted({f for pair in robot.group_frames for f in pair}))
-        rot = frame_poses(mmm_tree, q_mmm, frames)[:, :3, :3]
-        rot0 = frame_poses(mmm_tree, jnp.zeros_like(q_mmm), frames)[:, :3, :3]
+        frames = mmm_frames_needed(robot)
+        if poses is None:
+            poses = frame_poses(mmm_tree, q_mmm, frames)
+        if zero_poses is None:
+            zero_poses = frame_poses(mmm_tree, jnp.zeros_like(q_mmm), frames)
+        rot, rot0 = poses[:, :3, :3], zero_poses[:, :3, :3]
         at = {f: k for k, f in enumerate(frames)}
         a = robot.axes.astype(q_mmm.dtype)
         lower, upper = robot.tree.lower.astype(q.dtype), robot.tree.upper.astype(q.dtype)

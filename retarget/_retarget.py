@@ -38,7 +38,7 @@ from jaxtyping import Array, Bool, Float
 from kinematics import KinematicTree, frame_poses, frame_positions, mmm_model
 
 from ._baselines import jacobian_transpose_arm, one_to_one_arm
-from ._joint_map import RobotModel, map_configuration, measured_joints
+from ._joint_map import RobotModel, map_configuration, measured_joints, mmm_frames_needed
 from ._mmm_motion import MMMMotion, root_transforms, validate_mmm_motion
 from ._solve import ArmFrame, ArmKinematics, ArmSolution, SolverConfig, solve_arm, stackable
 
@@ -122,26 +122,31 @@ def mmm_configurations(motion: MMMMotion, mmm_tree: KinematicTree) -> np.ndarray
     return q
 
 
-def _frame_problem(robot: RobotModel, mmm_tree: KinematicTree, l_human: Array, q_mmm: Array,
-                   root: Array, given: Array):  # fmt: skip
+def _frame_problem(robot: RobotModel, mmm_tree: KinematicTree, l_human: Array, zero_poses: Array,
+                   q_mmm: Array, root: Array, given: Array):  # fmt: skip
     """(reference [J], targets [A, 3]) for one frame; ``given`` [A, 3] is NaN where absent."""
-    ref = map_configuration(robot, mmm_tree, q_mmm)
+    frames = mmm_frames_needed(robot)
+    at = {f: k for k, f in enumerate(frames)}
+    poses = frame_poses(mmm_tree, q_mmm, frames)
+    ref = map_configuration(robot, mmm_tree, q_mmm, poses, zero_poses)
+    rr, tr = root[:3, :3], root[:3, 3]
     targets = []
     for a, arm in enumerate(robot.arms):
         sh, _, _, tcp, body = arm.mmm_frames
-        p = frame_poses(mmm_tree, q_mmm, (sh, tcp, body))
-        p0 = frame_poses(mmm_tree, jnp.zeros_like(q_mmm), (body,))[0]
-        rr, tr = root[:3, :3], root[:3, 3]
-        shoulder = rr @ p[0, :3, 3] + tr
-        hand_fk = rr @ p[1, :3, 3] + tr
+        shoulder = rr @ poses[at[sh], :3, 3] + tr
+        hand_fk = rr @ poses[at[tcp], :3, 3] + tr
         hand = jnp.where(jnp.isnan(given[a]), hand_fk, given[a])
-        body_rot = rr @ p[2, :3, :3]
-        v = p0[:3, :3] @ body_rot.T @ (hand - shoulder)
+        body_rot = rr @ poses[at[body], :3, :3]
+        v = zero_poses[at[body], :3, :3] @ body_rot.T @ (hand - shoulder)
         targets.append(arm.shoulder_local + (arm.length / l_human[a]) * (arm.target_rotation @ v))
     return ref, jnp.stack(targets)
 
 
-_frame_problems = eqx.filter_jit(jax.vmap(_frame_problem, in_axes=(None, None, None, 0, 0, 0)))
+def _zero_poses(robot: RobotModel, mmm_tree: KinematicTree) -> Array:
+    return frame_poses(mmm_tree, jnp.zeros(mmm_tree.num_joints, mmm_tree.origins.dtype), mmm_frames_needed(robot))
+
+
+_frame_problems = eqx.filter_jit(jax.vmap(_frame_problem, in_axes=(None, None, None, None, 0, 0, 0)))
 
 
 def retarget_problem(
@@ -177,7 +182,8 @@ def retarget_problem(
         if arm.target in m.tcp_targets:
             given[:, a] = m.tcp_targets[arm.target]
     l_human = np.array([_human_arm_length(mmm.tree, arm.mmm_frames) for arm in robot.arms])
-    ref, targets = _frame_problems(robot, mmm.tree, jnp.asarray(l_human, dtype), jnp.asarray(q_mmm, dtype),
+    ref, targets = _frame_problems(robot, mmm.tree, jnp.asarray(l_human, dtype), _zero_poses(robot, mmm.tree),
+                                   jnp.asarray(q_mmm, dtype),
                                    jnp.asarray(root, dtype), jnp.asarray(given, dtype))  # fmt: skip
     measured = measured_joints(robot, m.joint_names)
     weights = jnp.asarray(np.stack([np.where(measured[list(arm.joint_index)], 1.0, unmeasured_weight)
@@ -327,8 +333,8 @@ class _OnlineState(NamedTuple):
 
 
 @eqx.filter_jit
-def _online_step(robot, mmm_tree, l_human, config, weights, state, q_mmm, root, given):
-    ref, targets = _frame_problem(robot, mmm_tree, l_human, q_mmm, root, given)
+def _online_step(robot, mmm_tree, l_human, zero_poses, config, weights, state, q_mmm, root, given):
+    ref, targets = _frame_problem(robot, mmm_tree, l_human, zero_poses, q_mmm, root, given)
     kins = arm_kinematics(robot)
     idx = tuple(a.joint_index for a in robot.arms)
     prev = jnp.where(state.started, state.prev_ref, ref)
@@ -370,6 +376,7 @@ class OnlineRetargeter:
         self._weights = jnp.asarray(np.stack([np.where(measured[list(a.joint_index)], 1.0, config.unmeasured_weight)
                                               for a in robot.arms]), dtype)  # fmt: skip
         self._l_human = jnp.asarray([_human_arm_length(self.mmm.tree, a.mmm_frames) for a in robot.arms], dtype)
+        self._zero = _zero_poses(robot, self.mmm.tree)
         self._dtype = dtype
         self.reset()
 
@@ -398,6 +405,6 @@ class OnlineRetargeter:
         root = jnp.eye(4, dtype=self._dtype) if root_pose is None else jnp.asarray(root_pose, self._dtype)
         given = (jnp.full((len(self.robot.arms), 3), jnp.nan, self._dtype) if tcp_targets is None
                  else jnp.asarray(tcp_targets, self._dtype))  # fmt: skip
-        self._state, out = _online_step(self.robot, self.mmm.tree, self._l_human, self.config,
+        self._state, out = _online_step(self.robot, self.mmm.tree, self._l_human, self._zero, self.config,
                                         self._weights, self._state, q_mmm, root, given)  # fmt: skip
         return out

@@ -62,9 +62,9 @@ class SolverConfig(eqx.Module):
     ``SolverConfig(candidates="none")``.
     """
 
-    bounds: str = eqx.field(static=True, default="project")
+    bounds: str = eqx.field(static=True, default="active_set")
     """How LM keeps the bounds: ``"project"`` (paper B: projection after each iteration),
-    ``"active_set"`` or ``"sin"`` (see the module docstring)."""
+    ``"active_set"`` (default: measured better, see the module docstring) or ``"sin"``."""
     candidates: str = eqx.field(static=True, default="factored")
     """Initial estimate: ``"factored"`` or ``"vmap"`` (Eqs. 2-6, same result) or ``"none"``
     (start LM at the projected reference)."""

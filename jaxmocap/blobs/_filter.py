@@ -156,7 +156,7 @@ class BlobParams(eqx.Module):
         window_samples: int = 64,
         mean_shift_iterations: int = 3,
         detect_cell: int = 4,
-        max_candidates: int = 8,
+        max_candidates: int = 16,
     ):
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a jaxmocap.cameras.StereoRig; got {type(rig).__name__}")

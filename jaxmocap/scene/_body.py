@@ -32,6 +32,7 @@ from types import MappingProxyType
 from typing import NamedTuple
 
 import numpy as np
+from jaxtyping import Float
 
 import kinematics as kin
 
@@ -335,7 +336,7 @@ def _perpendicular_frame(f: np.ndarray) -> np.ndarray:
     return np.stack([f, p1, p2], axis=-1)
 
 
-def torso_yaw(shape: BodyShape, times) -> np.ndarray:
+def torso_yaw(shape: BodyShape, times: Float[np.ndarray, " T"]) -> Float[np.ndarray, " T"]:
     """The generator's own torso yaw (rad) at ``times`` (s): offset plus slow sway."""
     t = np.asarray(times, dtype=np.float64)
     return shape.yaw_offset + shape.yaw_sway * np.sin(
@@ -343,7 +344,9 @@ def torso_yaw(shape: BodyShape, times) -> np.ndarray:
     )
 
 
-def shoulder_centres(shape: BodyShape, upper_body: np.ndarray) -> np.ndarray:
+def shoulder_centres(
+    shape: BodyShape, upper_body: Float[np.ndarray, "T 2 3"]
+) -> Float[np.ndarray, "T 2 3"]:
     """(T, 2, 3) shoulder centres (left, right) in the body frame, moved by the shoulder girdle.
 
     Args:
@@ -363,9 +366,9 @@ def shoulder_centres(shape: BodyShape, upper_body: np.ndarray) -> np.ndarray:
 
 def pose_body(
     shape: BodyShape,
-    arm_dirs: np.ndarray,
-    origin: np.ndarray,
-    yaw: np.ndarray,
+    arm_dirs: Float[np.ndarray, "T 2 2 3"],
+    origin: Float[np.ndarray, "T 3"] | Float[np.ndarray, " 3"],
+    yaw: Float[np.ndarray, " T"] | float,
 ) -> BodyPoses:
     """Place the body's primitives and joints for every frame.
 

@@ -39,6 +39,7 @@ from typing import NamedTuple
 import cv2
 import jax
 import numpy as np
+from jaxtyping import Float
 
 import kinematics as kin
 
@@ -225,8 +226,12 @@ def motion_points(motion: MotionRecording, marker_set: MarkerSet | str | None = 
 
 
 def resample(
-    points: np.ndarray, fps_in: float, fps_out: float, num_frames: int | None, source: str
-):
+    points: Float[np.ndarray, "T 7 3"],
+    fps_in: float,
+    fps_out: float,
+    num_frames: int | None,
+    source: str,
+) -> Float[np.ndarray, "N 7 3"]:
     """Points at ``fps_out`` by linear interpolation in time; the first ``num_frames`` frames."""
     t_in = points.shape[0]
     duration = (t_in - 1) / fps_in
@@ -246,7 +251,7 @@ def resample(
     return (1.0 - w) * points[i0] + w * points[i1]
 
 
-def arm_directions_from_points(points: np.ndarray) -> np.ndarray:
+def arm_directions_from_points(points: Float[np.ndarray, "T 7 3"]) -> Float[np.ndarray, "T 2 2 3"]:
     """(T, 2, 2, 3) upper-arm and forearm unit vectors in the subject's mean facing frame.
 
     The facing frame turns the project frame about the vertical so that the mean shoulder line

@@ -31,6 +31,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
+from jaxtyping import Float
 
 from ..io import MarkerSet, MotionRecording, marker_set_from_dict
 
@@ -73,7 +74,9 @@ def minimum_jerk(tau):
 # ----------------------------------------------------------------------------- arm geometry
 
 
-def arm_directions(angles, side: float) -> tuple[np.ndarray, np.ndarray]:
+def arm_directions(
+    angles: Float[np.ndarray, "*batch 4"], side: float
+) -> tuple[Float[np.ndarray, "*batch 3"], Float[np.ndarray, "*batch 3"]]:
     """Upper-arm and forearm unit vectors from the four arm angles, in the body frame.
 
     Body frame: +x the subject's right, +y forward, +z up. The hanging upper arm points along -z
@@ -103,7 +106,9 @@ def arm_directions(angles, side: float) -> tuple[np.ndarray, np.ndarray]:
     return upper, forearm
 
 
-def arm_angles_from_directions(upper, forearm, side: float) -> np.ndarray:
+def arm_angles_from_directions(
+    upper: Float[np.ndarray, "*batch 3"], forearm: Float[np.ndarray, "*batch 3"], side: float
+) -> Float[np.ndarray, "*batch 4"]:
     """Inverse of :func:`arm_directions`: (..., 4) plane, elevation, rotation, flexion (radians).
 
     Plane and rotation are undefined where the arm hangs straight down or the elbow is straight;
@@ -303,7 +308,7 @@ def builtin_period(name: str) -> float:
     return float(sum(p.duration for p in _BUILTINS[_resolve(name)]()))
 
 
-def builtin_arm_angles(name: str, times) -> np.ndarray:
+def builtin_arm_angles(name: str, times: Float[np.ndarray, " T"]) -> Float[np.ndarray, "T 2 4"]:
     """Arm angles (T, 2, 4) in radians (left arm first) of a built-in motion at ``times`` (s).
 
     The motion repeats with :func:`builtin_period`; see the module docstring for the angles.
@@ -350,7 +355,9 @@ _GIRDLE_ELEVATION_GAIN = 0.18
 _GIRDLE_PROTRACTION_GAIN = 0.30
 
 
-def builtin_positions(arm_angles, height: float = 1.75) -> np.ndarray:
+def builtin_positions(
+    arm_angles: Float[np.ndarray, "T 2 4"], height: float = 1.75
+) -> Float[np.ndarray, "T K 3"]:
     """Positions (T, 14, 3) of :data:`BUILTIN_POINT_NAMES` for arm angles (T, 2, 4), project frame.
 
     Winter proportions; the hand point is the palm centre, half a hand length beyond the wrist

@@ -150,6 +150,11 @@ def test_bad_input_gives_one_clear_line(tmp_path, capsys):
     )
     rc, err = _run(["render", "--motion", str(odd), "--out", out], capsys)
     assert rc == 2 and "no built-in marker set fits" in err and "--marker-set" in err
+    # a truncated file (fewer numbers than 'Frames:' promises)
+    trunc = tmp_path / "trunc.bvh"
+    trunc.write_text(odd.read_text().replace("Frames: 2", "Frames: 5"))
+    rc, err = _run(["render", "--motion", str(trunc), "--out", out], capsys)
+    assert rc == 2 and "truncated" in err and "trunc.bvh" in err
     assert not (tmp_path / "x").exists()  # nothing written on bad input
 
 

@@ -150,6 +150,39 @@ def test_arm_angles_reproduce_the_joints_with_the_tracker_model(wave, raise_stro
             np.testing.assert_allclose(euler, 0.0, atol=1e-12)
 
 
+def test_a_file_drives_the_generator_arms(shared_data):
+    """Bandai BVH resampled to 15 fps: the generator's arm directions are the file's (in the
+    subject's mean facing frame), its segment lengths its own."""
+    from jaxmocap.io import read_motion
+    from jaxmocap.scene import motion_points
+
+    path = shared_data / "motion/bandai/dataset-2_wave-right-hand_normal_001.bvh"
+    sc = make_scene(path, SceneConfig(mismatch="none", seed=1), fps=15.0, num_frames=40)
+    assert sc.fps == 15.0 and sc.num_frames == 40 and sc.marker_set == "bandai_bvh"
+    pts, _, _ = motion_points(read_motion(path))
+    src = pts[::2][:40]  # 30 fps file -> every other frame
+    right = src[:, 4] - src[:, 1]
+    yaw = np.arctan2(
+        *np.mean(right[:, :2] / np.linalg.norm(right[:, :2], axis=-1, keepdims=True), 0)[::-1]
+    )
+    c, s = np.cos(-yaw), np.sin(-yaw)
+    rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+    j = sc.poses.joints  # world frame = the subject's project frame (no torso yaw at "none")
+    for a, b in ((1, 2), (2, 3), (4, 5), (5, 6)):
+        d_file = (src[:, b] - src[:, a]) @ rz.T
+        d_file /= np.linalg.norm(d_file, axis=-1, keepdims=True)
+        d_gen = (j[:, b] - j[:, a]) / np.linalg.norm(j[:, b] - j[:, a], axis=-1, keepdims=True)
+        np.testing.assert_allclose(d_gen, d_file, atol=1e-9)
+    # the generator's own (constant) segment lengths, not the file's
+    dims = kin.HumanBodyDimensions.from_height(sc.shape.height)
+    np.testing.assert_allclose(
+        np.linalg.norm(j[:, 2] - j[:, 1], axis=-1), float(dims.a), rtol=1e-12
+    )
+    np.testing.assert_allclose(
+        np.linalg.norm(j[:, 6] - j[:, 5], axis=-1), float(dims.b), rtol=1e-12
+    )
+
+
 # ----------------------------------------------------------------------------- mismatch
 
 
