@@ -35,7 +35,9 @@ from jaxmocap.scene import SceneConfig, render_recording  # noqa: E402
 from jaxmocap.tracker import TrackerConfig  # noqa: E402
 
 
-MOTIONS = ("wave", "circle", "arms_crossing")
+# wave; a fast circle (rendered at 12 fps and tracked frame by frame: 2.5x the motion per frame);
+# crossing arms (a hand passes in front of the face)
+MOTIONS = ("wave", "fast_circle", "cross_arms")
 ABLATIONS = {
     "full": {},
     "product_fusion": {"fusion": "product"},
@@ -45,10 +47,22 @@ ABLATIONS = {
 }
 
 
-def _render(tmp: pathlib.Path, motion: str, frames: int, seed: int, fps: float = 30.0):
+def _motion(name: str, frames: int):
+    from jaxmocap.scene import builtin_motion
+
+    if name == "fast_circle":
+        return builtin_motion("circle", num_frames=frames, fps=12.0)
+    if name == "static":  # a raised-arm pose held still
+        m = builtin_motion("raise_both_arms", num_frames=frames)
+        k = frames // 3
+        return m._replace(positions=np.repeat(m.positions[k : k + 1], frames, axis=0))
+    return builtin_motion(name, num_frames=frames)
+
+
+def _render(tmp: pathlib.Path, motion: str, frames: int, seed: int):
     out = tmp / f"{motion}_{frames}_{seed}"
     if not out.exists():
-        render_recording(f"builtin:{motion}", out, SceneConfig(mismatch="mild", seed=seed), num_frames=frames, fps=fps)
+        render_recording(_motion(motion, frames), out, SceneConfig(mismatch="mild", seed=seed), num_frames=frames)
     rec = open_recording(out)
     lefts, rights = rec.read_all()
     shirt = json.loads((out / "scene.json").read_text())["colours_rgb"]["shirt"]

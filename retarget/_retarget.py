@@ -95,10 +95,13 @@ class RetargetResult(NamedTuple):
 # ----------------------------------------------------------------------------- problem
 
 
-def _human_arm_length(mmm_tree: KinematicTree, frames: tuple[str, ...]) -> float:
-    pos = np.asarray(frame_positions(mmm_tree, jnp.zeros(mmm_tree.num_joints, mmm_tree.origins.dtype),
-                                     frames[:4]))  # fmt: skip
-    return float(sum(np.linalg.norm(pos[k + 1] - pos[k]) for k in range(3)))
+def _human_arm_lengths(mmm_tree: KinematicTree, robot: RobotModel) -> np.ndarray:
+    """l_human per arm: |shoulder-elbow| + |elbow-wrist| + |wrist-TCP| of the MMM at zero."""
+    frames = tuple(sorted({f for arm in robot.arms for f in arm.mmm_frames[:4]}))
+    pos = np.asarray(frame_positions(mmm_tree, jnp.zeros(mmm_tree.num_joints, mmm_tree.origins.dtype), frames))
+    at = {f: pos[k] for k, f in enumerate(frames)}
+    return np.array([sum(float(np.linalg.norm(at[arm.mmm_frames[k + 1]] - at[arm.mmm_frames[k]]))
+                         for k in range(3)) for arm in robot.arms])  # fmt: skip
 
 
 def mmm_configurations(motion: MMMMotion, mmm_tree: KinematicTree) -> np.ndarray:
@@ -181,7 +184,7 @@ def retarget_problem(
     for a, arm in enumerate(robot.arms):
         if arm.target in m.tcp_targets:
             given[:, a] = m.tcp_targets[arm.target]
-    l_human = np.array([_human_arm_length(mmm.tree, arm.mmm_frames) for arm in robot.arms])
+    l_human = _human_arm_lengths(mmm.tree, robot)
     ref, targets = _frame_problems(robot, mmm.tree, jnp.asarray(l_human, dtype), _zero_poses(robot, mmm.tree),
                                    jnp.asarray(q_mmm, dtype),
                                    jnp.asarray(root, dtype), jnp.asarray(given, dtype))  # fmt: skip
@@ -375,7 +378,7 @@ class OnlineRetargeter:
         self.measured = measured
         self._weights = jnp.asarray(np.stack([np.where(measured[list(a.joint_index)], 1.0, config.unmeasured_weight)
                                               for a in robot.arms]), dtype)  # fmt: skip
-        self._l_human = jnp.asarray([_human_arm_length(self.mmm.tree, a.mmm_frames) for a in robot.arms], dtype)
+        self._l_human = jnp.asarray(_human_arm_lengths(self.mmm.tree, robot), dtype)
         self._zero = _zero_poses(robot, self.mmm.tree)
         self._dtype = dtype
         self.reset()

@@ -97,10 +97,18 @@ class BlobParams(eqx.Module):
     """Largest accepted distance between refined point and filter estimate (m)."""
     measured_threshold: Float[Array, ""]
     """Smallest confidence reported as measured."""
+    max_surround: Float[Array, ""]
+    """Largest skin fraction of the surround (``f_ring``, worse camera) of a measured blob: a
+    blob against skin-coloured background cannot be located in depth."""
     velocity_smoothing: Float[Array, ""]
     """Weight of the old velocity in the velocity update (0: last displacement only)."""
     velocity_decay: Float[Array, ""]
     """Velocity factor per frame while a blob is not measured."""
+    coast_decay: Float[Array, ""]
+    """Velocity factor per frame while a hand is ambiguous (it coasts through a crossing)."""
+    overlap: Float[Array, ""]
+    """A hand is ambiguous when its projected disc and another blob's are closer than
+    ``overlap * (r_b + r_j)`` in either image."""
     dt: Float[Array, ""]
     """Frame interval (s)."""
     depth_range: Float[Array, "2"]
@@ -141,10 +149,13 @@ class BlobParams(eqx.Module):
         exclusion: float = 0.6,
         window_scale: float = 1.5,
         head_cut: float = 1.0,
-        gate: float = 0.08,
+        gate: float = 0.25,
         measured_threshold: float = 0.35,
+        max_surround: float = 0.3,
         velocity_smoothing: float = 0.5,
         velocity_decay: float = 0.7,
+        coast_decay: float = 0.9,
+        overlap: float = 0.8,
         fps: float = 30.0,
         depth_range: tuple[float, float] = (0.4, 6.0),
         reach: float = 1.1,
@@ -209,6 +220,7 @@ class BlobParams(eqx.Module):
         fractions = (
             ("lost_growth", lost_growth), ("velocity_smoothing", velocity_smoothing),
             ("velocity_decay", velocity_decay), ("measured_threshold", measured_threshold),
+            ("coast_decay", coast_decay), ("overlap", overlap), ("max_surround", max_surround),
         )  # fmt: skip
         for name, value in fractions:
             if not isinstance(value, jax.core.Tracer):
@@ -230,8 +242,11 @@ class BlobParams(eqx.Module):
         self.head_cut = _scalar(head_cut, dtype)
         self.gate = _scalar(gate, dtype)
         self.measured_threshold = _scalar(measured_threshold, dtype)
+        self.max_surround = _scalar(max_surround, dtype)
         self.velocity_smoothing = _scalar(velocity_smoothing, dtype)
         self.velocity_decay = _scalar(velocity_decay, dtype)
+        self.coast_decay = _scalar(coast_decay, dtype)
+        self.overlap = _scalar(overlap, dtype)
         self.dt = _scalar(1.0 / fps, dtype) if not isinstance(fps, jax.core.Tracer) else 1.0 / fps
         self.depth_range = jnp.asarray(z, dtype=dtype)
         self.reach = _scalar(reach, dtype)
@@ -357,7 +372,7 @@ def systematic_resample(key: PRNGKeyArray, log_weights: Float[Array, " P"], num:
 # ----------------------------------------------------------------------------- refinement
 
 
-def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b):
+def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b, claimers):
     """One mean-shift step: centroid of this blob's skin pixels in a disc around ``centre``.
 
     The disc (radius ``k_w r``) is sampled on the pixel lattice with an integer stride (1 unless
@@ -384,7 +399,8 @@ def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b):
     du = uu[None] - all_centres[:, 0, None, None]
     dv = vv[None] - all_centres[:, 1, None, None]
     d_all = (du * du + dv * dv) / (all_r[:, None, None] ** 2)
-    d_all = jnp.where((jnp.arange(NUM_BLOBS) == b)[:, None, None], jnp.inf, d_all)
+    others = (jnp.arange(NUM_BLOBS) != b) & claimers
+    d_all = jnp.where(others[:, None, None], d_all, jnp.inf)
     claimed = d_self <= jnp.min(d_all, axis=0)
     wgt = (skin & in_disc & claimed).astype(centre.dtype)
     n = jnp.sum(wgt)
@@ -394,7 +410,7 @@ def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b):
     return new, n * stride * stride
 
 
-def _refine(params, skin, X_est, b, all_pix, all_r):
+def _refine(params, skin, X_est, b, all_pix, all_r, claimers):
     """Mean-shift the projections of ``X_est`` in both images and triangulate."""
     outs, areas = [], []
     for c, cam in enumerate((params.rig.left, params.rig.right)):
@@ -403,14 +419,16 @@ def _refine(params, skin, X_est, b, all_pix, all_r):
 
         def body(_, carry, c=c, cam=cam, r=r):
             cen, _ = carry
-            return _claimed_centroid(params, skin[c], cam, cen, r, all_pix[:, c], all_r[:, c], b)
+            return _claimed_centroid(
+                params, skin[c], cam, cen, r, all_pix[:, c], all_r[:, c], b, claimers
+            )
 
         cen, area = lax.fori_loop(
             0, params.mean_shift_iterations, body, (centre, jnp.zeros((), centre.dtype))
         )
         if params.mean_shift_iterations == 0:
             cen, area = _claimed_centroid(params, skin[c], cam, centre, r, all_pix[:, c],
-                                          all_r[:, c], b)  # fmt: skip
+                                          all_r[:, c], b, claimers)  # fmt: skip
         outs.append(cen)
         areas.append(area)
     X_ref = triangulate(params.rig, outs[0], outs[1])
@@ -472,22 +490,44 @@ def _fits(params, cand: BlobCandidates, b: int | Array) -> Array:
     return cand.valid & (r > R / t) & (r < R * t) & closer
 
 
+def _two_hands(params, cand: BlobCandidates, ok: Array):
+    """The two best hand candidates among ``ok`` that are not the same blob (duplicates of one
+    blob at two detector scales lie within ``1.5 R_hand`` of each other)."""
+    score = jnp.where(ok, cand.score, -1.0)
+    i1 = jnp.argmax(score)
+    far = jnp.sum((cand.position - cand.position[i1]) ** 2, -1) > (1.5 * params.radius[1]) ** 2
+    i2 = jnp.argmax(jnp.where(far, score, -1.0))
+    return i1, i2, ok[i1], ok[i2] & far[i2]
+
+
 def _assign(params: BlobParams, cand: BlobCandidates) -> tuple[Array, Array]:
-    """Initial assignment: (positions (3, 3), found (3,)) from candidates."""
+    """Initial assignment: (positions (3, 3), found (3,)) from candidates.
+
+    Every head-sized candidate ``h`` is scored with its own score plus those of the two best
+    hand-sized candidates within ``reach`` of it (and clear of it): a head comes with hands, a
+    skin-coloured patch on the wall seldom does. Ties go to the nearer candidate.
+    """
+    K = cand.score.shape[0]
     fits_head = _fits(params, cand, HEAD)
-    head_i = jnp.argmax(jnp.where(fits_head, cand.score, -1.0))
+    fits_hand = _fits(params, cand, LEFT_HAND)
+    d = jnp.sqrt(jnp.sum((cand.position[:, None] - cand.position[None]) ** 2, -1) + 1e-12)
+    hand_ok = (
+        fits_hand[None, :]
+        & (d < params.reach)
+        & (d > params.radius[HEAD] + params.radius[LEFT_HAND])
+        & ~jnp.eye(K, dtype=bool)
+    )
+
+    def support(row):
+        i1, i2, ok1, ok2 = _two_hands(params, cand, row)
+        return jnp.where(ok1, cand.score[i1], 0.0) + jnp.where(ok2, cand.score[i2], 0.0)
+
+    total = cand.score + jax.vmap(support)(hand_ok) - 0.01 * cand.position[:, 2]
+    head_i = jnp.argmax(jnp.where(fits_head, total, -jnp.inf))
     head_ok = fits_head[head_i]
     head = cand.position[head_i]
-    K = cand.score.shape[0]
-    near = jnp.sum((cand.position - head) ** 2, -1) < params.reach**2
-    fits_hand = _fits(params, cand, LEFT_HAND) & (jnp.arange(K) != head_i) & (near | ~head_ok)
-    # exclude candidates overlapping the head
-    apart = jnp.sqrt(jnp.sum((cand.position - head) ** 2, -1)) > params.radius[0] + params.radius[1]
-    fits_hand = fits_hand & (apart | ~head_ok)
-    score = jnp.where(fits_hand, cand.score, -1.0)
-    order = jnp.argsort(-score)
-    i1, i2 = order[0], order[1]
-    ok1, ok2 = fits_hand[i1], fits_hand[i2]
+    ok = jnp.where(head_ok, hand_ok[head_i], fits_hand)
+    i1, i2, ok1, ok2 = _two_hands(params, cand, ok)
     p1, p2 = cand.position[i1], cand.position[i2]
     # person's left hand: camera +x when the person faces the camera
     ref_x = jnp.where(head_ok, head[0], 0.5 * (p1[0] + p2[0]))
@@ -495,11 +535,8 @@ def _assign(params: BlobParams, cand: BlobCandidates) -> tuple[Array, Array]:
     first_is_left = jnp.where(both, p1[0] > p2[0], p1[0] > ref_x)
     left = jnp.where(first_is_left, p1, p2)
     right = jnp.where(first_is_left, p2, p1)
-    left_ok = jnp.where(first_is_left, ok1, ok2)
-    right_ok = jnp.where(first_is_left, ok2, ok1)
-    # a single hand goes to the side it is on
-    left_ok = jnp.where(both, left_ok, ok1 & first_is_left)
-    right_ok = jnp.where(both, right_ok, ok1 & ~first_is_left)
+    left_ok = jnp.where(both, True, ok1 & first_is_left)
+    right_ok = jnp.where(both, True, ok1 & ~first_is_left)
     left = jnp.where(both | first_is_left, left, p1)
     right = jnp.where(both | ~first_is_left, right, p1)
     pos = jnp.stack([head, left, right])
@@ -621,41 +658,58 @@ def step(
         return est, parts[idx]
 
     blob_ids = jnp.arange(NUM_BLOBS)
-    est, new_parts = jax.vmap(one_blob)(blob_ids, pred_parts, jax.random.split(k_res, NUM_BLOBS))
+    est, res_parts = jax.vmap(one_blob)(blob_ids, pred_parts, jax.random.split(k_res, NUM_BLOBS))
 
-    # 4. refinement with pixel claiming between the blobs
+    # ambiguity: a hand whose projected disc overlaps another active blob's in either image
+    # cannot be told apart with skin colour alone (hand in front of the face, crossing hands)
     est_pix = jnp.stack(
         [project(cam, est).pixels for cam in (params.rig.left, params.rig.right)], axis=1
     )  # (3, 2, 2)
     est_r = jax.vmap(_projected_radius, in_axes=(None, 0, 0))(params, est, params.radius)
-    refined, ref_ok = jax.vmap(lambda X, b: _refine(params, obs.skin, X, b, est_pix, est_r))(
+    gap = jnp.sqrt(jnp.sum((est_pix[:, None] - est_pix[None, :]) ** 2, axis=-1))  # (3, 3, 2)
+    touching = gap < params.overlap * (est_r[:, None] + est_r[None, :])
+    pair = active[:, None] & active[None, :] & ~jnp.eye(NUM_BLOBS, dtype=bool)
+    ambiguous = jnp.any(jnp.any(touching, axis=-1) & pair, axis=-1) & (blob_ids != HEAD)
+
+    # 4. refinement; pixels are shared out among the unambiguous active blobs
+    claimers = active & ~ambiguous
+    refined, _ = jax.vmap(lambda X, b: _refine(params, obs.skin, X, b, est_pix, est_r, claimers))(
         est, blob_ids
     )
-    new_parts = new_parts + (refined - est)[:, None, :]
 
-    # 5. confidence and measured flag at the output position
-    q, _, inside, pix = jax.vmap(lambda X, R: _scores(params, tables, X, R))(refined, params.radius)
+    # 5. confidence and measured flag at the refined position
+    q, f_in, inside, _ = jax.vmap(lambda X, R: _scores(params, tables, X, R))(
+        refined, params.radius
+    )
     confidence = jnp.min(jnp.clip(q, 0.0, 1.0), axis=-1)
-    measured = frame_ok & (confidence >= params.measured_threshold) & jnp.all(inside, axis=-1)
-    position = refined
-
-    # velocity and lost counters
+    clutter = jnp.max(f_in - q, axis=-1)  # skin fraction of the surround, worse camera
+    measured = (
+        frame_ok
+        & active
+        & ~ambiguous
+        & (confidence >= params.measured_threshold)
+        & (clutter <= params.max_surround)
+        & jnp.all(inside, axis=-1)
+    )
+    # measured: the refined point, the cloud moved with it; otherwise coast on the prediction
+    # with the unweighted, spreading cloud (a hidden hand must not be pulled onto other skin)
+    position = jnp.where(measured[:, None], refined, predicted)
+    new_parts = jnp.where(
+        measured[:, None, None], res_parts + (refined - est)[:, None, :], pred_parts
+    )
     displacement = (position - state.position) / params.dt
     v_meas = (
         params.velocity_smoothing * state.velocity + (1 - params.velocity_smoothing) * displacement
     )
-    both = measured & state.measured
+    decay = jnp.where(ambiguous, params.coast_decay, params.velocity_decay)[:, None]
     velocity = jnp.where(
-        both[:, None],
+        (measured & state.measured)[:, None],
         v_meas,
-        jnp.where(measured[:, None], state.velocity, state.velocity * params.velocity_decay),
+        jnp.where(measured[:, None], state.velocity, state.velocity * decay),
     )
-    lost = jnp.where(measured, 0, state.lost + 1).astype(jnp.int32)
-    # while a blob is not measured its particles are not pulled by the refinement: keep the
-    # prediction as its position so that the search stays centred where it was last seen
-    position = jnp.where(
-        measured[:, None], position, jnp.where(active[:, None], est, state.position)
-    )
+    # ambiguous frames do not count as lost: the blob coasts and keeps its identity
+    lost = jnp.where(measured, 0, jnp.where(ambiguous, state.lost, state.lost + 1))
+    lost = lost.astype(jnp.int32)
 
     # 6. re-initialisation of blobs lost for long enough
     need = (lost >= params.reacquire_after) & frame_ok
@@ -682,6 +736,9 @@ def step(
     # a freshly seeded blob is searched from its seed, reported as measured from the next frame
     lost = jnp.where(seeded, params.reacquire_after - 1, lost).astype(jnp.int32)
 
+    pix = jnp.stack(
+        [project(cam, position).pixels for cam in (params.rig.left, params.rig.right)], axis=1
+    )
     new_state = BlobState(particles=new_parts, position=position, velocity=velocity, lost=lost,
                           measured=measured)  # fmt: skip
     info = BlobInfo(position=position, confidence=jnp.where(frame_ok, confidence, 0.0),

@@ -1,0 +1,647 @@
+"""Converters into the MMM, one per capture system (paper B, Sec. IV).
+
+"Due to differences in the Euler conventions, active joint sets ... and the order of the joint
+angle values between the modules, a conversion module has to be implemented for each of the
+systems." Three are here; each returns an :class:`MMMMotion` (SI units) whose joints are named as
+in the MMM reference model (:func:`kinematics.mmm_model`) and, where the capture system measures
+hands, designated TCP targets named after the MMM hand TCP frames (``Hand_L_TCP``,
+``Hand_R_TCP``).
+
+* :func:`tracker_to_mmm`: this project's markerless arm tracker. Per arm the shoulder axis-angle
+  (theta1..3) and the elbow (theta4), in the tracker's body frame (x the subject's left, y down,
+  z the subject's back; the arm hangs along +y at zero; the elbow bends about local x with
+  ``theta4 <= 0`` towards -z). The body axes map onto the MMM's (x right, y forward, z up) by
+  ``C = [[-1,0,0],[0,0,-1],[0,-1,0]]``; the shoulder rotation ``C R(theta) C^T`` is split onto the
+  MMM shoulder's x, z, y joints and ``LEx = -theta4``. Hands measured by the tracker become the TCP
+  targets.
+* :func:`bvh_to_mmm`: BVH joint rotations mapped onto the MMM joints. A skeleton map (JSON,
+  ``retarget/mmm_maps/bvh_*.json``) names, per MMM joint group, the BVH joint that drives the
+  same segment and two of that joint's local axes: ``bone`` (along the segment, towards its
+  child) and ``front`` (pointing forward when the subject stands in the MMM zero pose). They fix
+  the constant rotation ``K`` from the MMM segment frame to the BVH joint frame (the MMM segment's
+  own bone and front axes are known from the model), so that the MMM segment orientation is
+  ``M = G K`` for the BVH global rotation ``G``; each MMM group's rotation relative to its parent
+  segment, ``M_parent^T M_child``, is split onto the group's own axes (x, z, y for ball joints,
+  2 DoF for elbows and wrists) with the MMM joint limits choosing the branch.
+* :func:`markers_to_mmm`: marker data (C3D, Vicon CSV). The MMM model is fitted to the markers
+  with bounded Levenberg-Marquardt over the root pose and the map's joints, frame by frame
+  (``lax.scan``, warm-started). A marker map (``retarget/mmm_maps/markers_*.json``) attaches
+  each marker to an MMM segment frame, with its position in that frame calibrated from the data
+  (the mean over frames of the marker in the fitted segment frame: a calibrated anatomical
+  model), and names joint centres that are means of markers (the elbow from the epicondyles, the
+  wrist from the styloids) and sit at MMM joint origins. A first pass fits the joint centres and
+  the shoulder landmark with the root orientation held near upright; then the marker offsets are
+  calibrated and the fit repeated.
+
+``retarget`` imports only ``kinematics``: the readers live in ``jaxmocap.io``, so the converters
+take the recordings duck-typed (``names``, ``positions``, ``rotations``, ``skeleton.parents``,
+``fps``), already rotated into the MMM axes (``jaxmocap.io.to_project_frame``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import pathlib
+from collections.abc import Mapping, Sequence
+from importlib import resources
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float
+
+from kinematics import (
+    MMM_JOINT_GROUPS,
+    axis_angle_to_matrix,
+    frame_poses,
+    frame_positions,
+    mmm_model,
+)
+
+from ._decompose import group_angles
+from ._mmm_motion import MMMModel, MMMMotion, root_rotation_rpy, root_transforms, validate_mmm_motion
+from ._solve import bounded_least_squares
+
+TRACKER_TO_MMM_AXES = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, -1.0, 0.0]])
+"""C: tracker body-frame coordinates (x left, y down, z back) -> MMM axes (x right, y fwd, z up)."""
+TCP_TARGET_NAMES = ("Hand_L_TCP", "Hand_R_TCP")
+"""Names of the designated TCP targets the converters write (the MMM hand TCP frames)."""
+_SIDES = {"left": 0, "right": 1}
+_TRACKER_POINTS = ("head", "l_shoulder", "l_elbow", "l_hand", "r_shoulder", "r_elbow", "r_hand")
+
+# MMM joint groups the BVH converter can drive: parent group, and the segment's bone and front
+# axes in the MMM model frame at the zero pose (every MMM joint frame is axis-aligned there).
+_GROUP_CHAIN: dict[str, tuple[str | None, str, str]] = {
+    "pelvis": ("root", "+z", "+y"),
+    "torso": ("pelvis", "+z", "+y"),
+    "lower_neck": ("torso", "+z", "+y"),
+    "upper_neck": ("lower_neck", "+z", "+y"),
+    "left_clavicle": ("torso", "-x", "+y"),
+    "left_shoulder": ("left_clavicle", "-z", "+y"),
+    "left_elbow": ("left_shoulder", "-z", "+y"),
+    "left_wrist": ("left_elbow", "-z", "+y"),
+    "right_clavicle": ("torso", "+x", "+y"),
+    "right_shoulder": ("right_clavicle", "-z", "+y"),
+    "right_elbow": ("right_shoulder", "-z", "+y"),
+    "right_wrist": ("right_elbow", "-z", "+y"),
+}
+_ROOT_AXES = ("+z", "+y")
+# the MMM arm frames used for arm lengths and targets: (shoulder, elbow, wrist, tcp) per side
+_MMM_ARM = {"left": ("LSx_joint", "LEx_joint", "LWx_joint", "Hand_L_TCP"),
+            "right": ("RSx_joint", "REx_joint", "RWx_joint", "Hand_R_TCP")}  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- helpers
+
+# one compiled split per group size and sequence length (eager vmap would dispatch every op)
+_group_angles_batch = jax.jit(jax.vmap(group_angles, in_axes=(0, None, None, None)))
+
+
+def _axis(text: str, where: str) -> np.ndarray:
+    t = str(text).strip().lower()
+    sign = -1.0 if t.startswith("-") else 1.0
+    letter = t.lstrip("+-")
+    if letter not in ("x", "y", "z") or len(t) - len(letter) > 1:
+        raise ValueError(f"{where}: an axis must be one of +x, -x, +y, -y, +z, -z, got {text!r}")
+    v = np.zeros(3)
+    v["xyz".index(letter)] = sign
+    return v
+
+
+def _frame_from(bone: np.ndarray, front: np.ndarray, where: str) -> np.ndarray:
+    """Orthonormal basis (columns bone, front', bone x front')."""
+    if abs(float(bone @ front)) > 1e-9:
+        raise ValueError(f"{where}: the bone and front axes must be perpendicular")
+    return np.stack([bone, front, np.cross(bone, front)], axis=1)
+
+
+def _resolve(names: Sequence[str], name: str) -> int | None:
+    """Index of a name, exact or after a Vicon subject prefix ("ADL001:RSHO1" matches "RSHO1")."""
+    names = list(names)
+    if name in names:
+        return names.index(name)
+    hits = [k for k, n in enumerate(names) if ":" in n and n.rsplit(":", 1)[1] == name]
+    if len(hits) > 1:
+        raise ValueError(f"marker {name!r} is ambiguous: {[names[k] for k in hits]}")
+    return hits[0] if hits else None
+
+
+def _segments_per_height() -> dict[str, float]:
+    """MMM segment lengths per metre of body height (one forward kinematics, cached)."""
+    return mmm_model(1.0, dtype=_default_dtype()).segment_lengths()
+
+
+_ARM_SEGMENTS = {"left": ("left_upper_arm", "left_forearm", "left_hand"),
+                 "right": ("right_upper_arm", "right_forearm", "right_hand")}  # fmt: skip
+
+
+def _mmm_unit_arm_length(side: str) -> float:
+    """Shoulder-elbow-wrist-TCP length of the MMM model per metre of body height."""
+    seg = _segments_per_height()
+    return float(sum(seg[s] for s in _ARM_SEGMENTS[side]))
+
+
+def _mmm_unit_length(side: str, which: str) -> float:
+    """Upper-arm or forearm length of the MMM model per metre of body height."""
+    return float(_segments_per_height()[f"{side}_{which}"])
+
+
+def _fps(fps: Any) -> float:
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.floating, np.integer)) or \
+            not math.isfinite(fps) or fps <= 0:  # fmt: skip
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    return float(fps)
+
+
+def _check_height(height: float) -> float:
+    if not (isinstance(height, (int, float, np.floating)) and math.isfinite(height) and height > 0):
+        raise ValueError(f"height must be a positive number of metres, got {height!r}")
+    return float(height)
+
+
+def _tcp_targets_from_points(
+    motion: MMMMotion, arm_points: Mapping[str, np.ndarray] | None, dtype
+) -> dict[str, np.ndarray]:
+    """Designated TCP targets: measured shoulder -> hand vectors, scaled to the MMM arm, placed at
+    the MMM model's shoulder (with the motion's root pose).
+
+    ``arm_points[side]`` is [T, 3, 3]: (shoulder, elbow, hand) per frame in the motion's world.
+    """
+    if not arm_points:
+        return {}
+    m = validate_mmm_motion(motion)
+    model = mmm_model(m.model.height, dtype=dtype)
+    q = np.zeros((len(m.timestamps), model.tree.num_joints))
+    q[:, [model.tree.joint_index(n) for n in m.joint_names]] = m.joint_angles
+    out = {}
+    root = root_transforms(m)
+    for side, pts in arm_points.items():
+        if side not in _SIDES:
+            raise ValueError(f"arm_points keys must be 'left' or 'right', got {side!r}")
+        pts = np.asarray(pts, dtype=np.float64)
+        if pts.shape != (len(m.timestamps), 3, 3):
+            raise ValueError(
+                f"arm_points[{side!r}] must have shape [T, 3, 3] (shoulder, elbow, hand), got {pts.shape}"
+            )
+        lengths = np.linalg.norm(pts[:, 1] - pts[:, 0], axis=-1) + np.linalg.norm(pts[:, 2] - pts[:, 1], axis=-1)
+        if not np.any(np.isfinite(lengths)):
+            continue
+        l_subject = float(np.nanmedian(lengths))
+        l_mmm = _mmm_unit_arm_length(side) * m.model.height
+        sh = np.asarray(frame_positions(model.tree, jnp.asarray(q, dtype), (_MMM_ARM[side][0],)))[:, 0]
+        sh_world = np.einsum("tij,tj->ti", root[:, :3, :3], sh) + root[:, :3, 3]
+        target = sh_world + (l_mmm / l_subject) * (pts[:, 2] - pts[:, 0])
+        # frames where the hand or shoulder is missing fall back to the model's own hand
+        hand_fk = np.asarray(frame_positions(model.tree, jnp.asarray(q, dtype), (_MMM_ARM[side][3],)))[:, 0]
+        hand_world = np.einsum("tij,tj->ti", root[:, :3, :3], hand_fk) + root[:, :3, 3]
+        bad = ~np.all(np.isfinite(target), axis=-1)
+        target[bad] = hand_world[bad]
+        out[TCP_TARGET_NAMES[_SIDES[side]]] = target
+    return out
+
+
+def _default_dtype():
+    return jnp.float64 if jax.config.read("jax_enable_x64") else jnp.float32
+
+
+# ----------------------------------------------------------------------------- tracker
+
+
+def tracker_to_mmm(
+    theta: Float[np.ndarray, "T 2 4"],
+    fps: float,
+    *,
+    points: Float[np.ndarray, "T 7 3"] | None = None,
+    base_rotation: Float[np.ndarray, "T 3 3"] | None = None,
+    height: float | None = None,
+    name: str = "tracker",
+) -> MMMMotion:
+    """This project's tracker output -> MMM motion (shoulders and elbows, hand TCP targets).
+
+    Args:
+        theta: per frame, (left, right) arm: shoulder axis-angle theta1..3 and elbow theta4 (rad),
+            in the tracker's body frame (module docstring).
+        fps: frame rate (Hz).
+        points: the tracker's 3-D points per frame in the left camera frame (m), in the order
+            head, l_shoulder, l_elbow, l_hand, r_shoulder, r_elbow, r_hand; the hands become the
+            designated TCP targets and the arm lengths the body height.
+        base_rotation: the tracker's base rotation R_b per frame (body to camera); identity when
+            absent (the subject faces the camera).
+        height: MMM body height (m); default from the measured arm lengths, else 1.75.
+        name: the motion's name.
+
+    Returns:
+        An :class:`MMMMotion` with joints LSx, LSz, LSy, LEx (and the right arm's), root at the
+        origin, upright.
+    """
+    th = np.asarray(theta, dtype=np.float64)
+    if th.ndim != 3 or th.shape[1:] != (2, 4):
+        raise ValueError(f"theta must have shape [T, 2, 4] (left, right; theta1..4), got {th.shape}")
+    if not np.all(np.isfinite(th)):
+        raise ValueError("theta must be finite")
+    n = th.shape[0]
+    rate = _fps(fps)
+    rb = np.broadcast_to(np.eye(3), (n, 3, 3)) if base_rotation is None else np.asarray(base_rotation, np.float64)
+    if rb.shape != (n, 3, 3):
+        raise ValueError(f"base_rotation must have shape [{n}, 3, 3], got {rb.shape}")
+    if points is not None:
+        points = np.asarray(points, dtype=np.float64)
+        if points.shape != (n, 7, 3):
+            raise ValueError(f"points must have shape [{n}, 7, 3] ({', '.join(_TRACKER_POINTS)}), got {points.shape}")
+    dtype = _default_dtype()
+    if height is None:
+        height = 1.75
+        if points is not None:
+            lengths = []
+            for s, e, h in ((1, 2, 3), (4, 5, 6)):
+                lengths.append(np.linalg.norm(points[:, e] - points[:, s], axis=-1)
+                               + np.linalg.norm(points[:, h] - points[:, e], axis=-1))  # fmt: skip
+            lengths = np.concatenate(lengths)
+            if np.any(np.isfinite(lengths)):
+                height = float(np.nanmedian(lengths)) / _mmm_unit_arm_length("left")
+    height = _check_height(height)
+    model = mmm_model(height, dtype=dtype)
+    c = TRACKER_TO_MMM_AXES
+    names, cols = [], []
+    for side, prefix in (("left", "L"), ("right", "R")):
+        a = _SIDES[side]
+        joints = tuple(f"{prefix}S{ax}_joint" for ax in "xzy")
+        idx = np.array([model.tree.joint_index(j) for j in joints])
+        r_tr = np.asarray(axis_angle_to_matrix(jnp.asarray(th[:, a, :3])))
+        r_mmm = jnp.asarray(np.einsum("ij,tjk,lk->til", c, r_tr, c), dtype)
+        axes = jnp.asarray(np.eye(3)[[0, 2, 1]], dtype)
+        lo, hi = model.tree.lower[idx], model.tree.upper[idx]
+        ang = np.asarray(_group_angles_batch(r_mmm, axes, lo, hi))
+        names += [*joints, f"{prefix}Ex_joint"]
+        cols += [ang, -th[:, a, 3:4]]
+    motion = MMMMotion(
+        name=name, joint_names=tuple(names), timestamps=np.arange(n) / rate,
+        root_position=np.zeros((n, 3)), root_rotation=np.zeros((n, 3)),
+        joint_angles=np.concatenate(cols, axis=1),
+        model=MMMModel(path="mmm.xml", processor="Winter", height=height),
+    )  # fmt: skip
+    if points is not None:
+        arm_points = {}
+        for side, (s, e, h) in (("left", (1, 2, 3)), ("right", (4, 5, 6))):
+            body = np.einsum("tji,tkj->tki", rb, points[:, [s, e, h]])  # R_b^T p
+            arm_points[side] = np.einsum("ij,tkj->tki", c, body)
+        motion = motion._replace(tcp_targets=_tcp_targets_from_points(motion, arm_points, dtype))
+    return validate_mmm_motion(motion)
+
+
+# ----------------------------------------------------------------------------- maps
+
+
+def _map_dir():
+    return resources.files("retarget").joinpath("mmm_maps")
+
+
+def list_mmm_maps() -> tuple[str, ...]:
+    """Names of the shipped converter maps (BVH skeletons and marker sets)."""
+    return tuple(sorted(p.name[:-5] for p in _map_dir().iterdir() if p.name.endswith(".json")))
+
+
+def load_mmm_map(name_or_path: str | os.PathLike | Mapping) -> dict:
+    """A converter map by shipped name (``"bvh_bandai"``, ``"markers_ue_adl"``), path or dict."""
+    if isinstance(name_or_path, Mapping):
+        d = dict(name_or_path)
+        d.setdefault("source", "<dict>")
+        return d
+    text = str(name_or_path)
+    if text in list_mmm_maps():
+        path = pathlib.Path(str(_map_dir().joinpath(f"{text}.json")))
+    else:
+        path = pathlib.Path(text)
+        if not path.is_file():
+            raise FileNotFoundError(f"converter map {text!r} is neither shipped {list_mmm_maps()} nor a file")
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path}: not valid JSON ({err})") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"{path}: a converter map must be a JSON object")
+    d["source"] = str(path)
+    return d
+
+
+# ----------------------------------------------------------------------------- BVH
+
+
+def _bvh_global_rotations(parents: np.ndarray, local: np.ndarray) -> np.ndarray:
+    glob = np.empty_like(local)
+    for k, p in enumerate(parents):
+        glob[:, k] = local[:, k] if p < 0 else glob[:, p] @ local[:, k]
+    return glob
+
+
+def bvh_to_mmm(
+    recording: Any,
+    skeleton_map: str | os.PathLike | Mapping = "bvh_bandai",
+    *,
+    height: float | None = None,
+    arm_points: Mapping[str, np.ndarray] | None = None,
+    name: str | None = None,
+) -> MMMMotion:
+    """BVH joint rotations -> MMM motion (module docstring).
+
+    Args:
+        recording: a BVH recording in the MMM axes (``jaxmocap.io.to_project_frame``): attributes
+            ``names``, ``positions`` [T, K, 3] (m), ``rotations`` [T, K, 3, 3] (local),
+            ``skeleton.parents`` and ``skeleton.offsets``, ``fps``.
+        skeleton_map: a shipped map name, a JSON path or a dict (``root`` and ``segments``).
+        height: MMM body height (m); default from the skeleton's upper-arm and forearm lengths.
+        arm_points: optional measured (shoulder, elbow, hand) [T, 3, 3] per side ("left",
+            "right") in the recording's world: the hands become designated TCP targets.
+        name: the motion's name (default the map's).
+
+    Returns:
+        The :class:`MMMMotion` (the groups of the map, root pose from the root joint).
+
+    Raises:
+        ValueError: a joint of the map missing from the recording, a recording without rotations
+            or not in the MMM axes, or a malformed map.
+    """
+    d = load_mmm_map(skeleton_map)
+    src = d.get("source", "skeleton map")
+    for key in ("root", "segments"):
+        if key not in d:
+            raise ValueError(f"{src}: missing field {key!r}")
+    if getattr(recording, "rotations", None) is None or getattr(recording, "skeleton", None) is None:
+        raise ValueError("bvh_to_mmm needs a BVH recording with local rotations and a skeleton")
+    up = getattr(recording, "up_axis", "+z")
+    fwd = getattr(recording, "forward_axis", "+y")
+    if up not in (None, "+z") or fwd not in (None, "+y"):
+        raise ValueError(
+            f"the recording is in its file frame (up {up}, forward {fwd}); rotate it into the MMM "
+            "axes first (jaxmocap.io.to_project_frame)"
+        )
+    names = list(recording.names)
+    local = np.asarray(recording.rotations, dtype=np.float64)
+    parents = np.asarray(recording.skeleton.parents)
+    offsets = np.asarray(recording.skeleton.offsets, dtype=np.float64)
+    positions = np.asarray(recording.positions, dtype=np.float64)
+    n = local.shape[0]
+    glob = _bvh_global_rotations(parents, local)
+
+    def joint(spec, where):
+        if not isinstance(spec, Mapping) or "joint" not in spec:
+            raise ValueError(f"{where} must be an object with 'joint', 'bone', 'front'")
+        j = spec["joint"]
+        if j not in names:
+            raise ValueError(f"{where}: the recording has no joint {j!r}; joints: {names}")
+        return names.index(j)
+
+    def alignment(spec, mmm_axes, where):
+        b = _frame_from(_axis(spec.get("bone", "+x"), f"{where}.bone"),
+                        _axis(spec.get("front", "+y"), f"{where}.front"), where)  # fmt: skip
+        m = _frame_from(_axis(mmm_axes[0], where), _axis(mmm_axes[1], where), where)
+        return b @ m.T  # K: MMM segment coordinates -> BVH joint coordinates
+
+    root_idx = joint(d["root"], f"{src}: root")
+    seg_world = {"root": glob[:, root_idx] @ alignment(d["root"], _ROOT_AXES, f"{src}: root")}
+    segments = d["segments"]
+    unknown = sorted(set(segments) - set(_GROUP_CHAIN))
+    if unknown:
+        raise ValueError(f"{src}: unknown MMM group(s) {unknown}; groups are {list(_GROUP_CHAIN)}")
+    bvh_joint = {}
+    for g, spec in segments.items():
+        where = f"{src}: segments[{g!r}]"
+        k = joint(spec, where)
+        bvh_joint[g] = k
+        seg_world[g] = glob[:, k] @ alignment(spec, _GROUP_CHAIN[g][1:], where)
+    if height is None:
+        height = 1.75
+        for side in ("left", "right"):
+            s, e, w = (f"{side}_shoulder", f"{side}_elbow", f"{side}_wrist")
+            if all(x in bvh_joint for x in (s, e, w)):
+                ua = np.linalg.norm(offsets[bvh_joint[e]])
+                fa = np.linalg.norm(offsets[bvh_joint[w]])
+                unit = _mmm_unit_length(side, "upper_arm") + _mmm_unit_length(side, "forearm")
+                height = float((ua + fa) / unit)
+                break
+    height = _check_height(height)
+    dtype = _default_dtype()
+    model = mmm_model(height, dtype=dtype)
+    joint_names, cols = [], []
+    for g in _GROUP_CHAIN:
+        if g not in segments:
+            continue
+        parent = _GROUP_CHAIN[g][0]
+        while parent not in seg_world:  # an unmapped group counts as zero
+            parent = _GROUP_CHAIN[parent][0]
+        rel = np.einsum("tji,tjk->tik", seg_world[parent], seg_world[g])
+        js = MMM_JOINT_GROUPS[g]
+        idx = np.array([model.tree.joint_index(j) for j in js])
+        axes = jnp.asarray(np.stack([_axis("+" + j.split("_")[0][-1], g) for j in js]), dtype)  # LSx -> +x
+        lo, hi = model.tree.lower[idx], model.tree.upper[idx]
+        ang = np.asarray(_group_angles_batch(jnp.asarray(rel, dtype), axes, lo, hi))
+        joint_names += list(js)
+        cols.append(ang)
+    motion = MMMMotion(
+        name=name if name is not None else str(d.get("name", "bvh")), joint_names=tuple(joint_names),
+        timestamps=np.arange(n) / _fps(recording.fps), root_position=positions[:, root_idx],
+        root_rotation=np.asarray(root_rotation_rpy(jnp.asarray(seg_world["root"]))),
+        joint_angles=np.concatenate(cols, axis=1),
+        model=MMMModel(path="mmm.xml", processor="Winter", height=height),
+    )  # fmt: skip
+    motion = validate_mmm_motion(motion)
+    return motion._replace(tcp_targets=_tcp_targets_from_points(motion, arm_points, dtype))
+
+
+# ----------------------------------------------------------------------------- markers
+
+
+class MarkerFit(NamedTuple):
+    """Result of :func:`markers_to_mmm`."""
+
+    motion: MMMMotion
+    residual_rms: Float[np.ndarray, " T"]
+    """RMS distance of the model markers to the measured ones per frame (m)."""
+    offsets: Mapping[str, np.ndarray]
+    """Calibrated marker positions in their MMM segment frames (m)."""
+
+
+def _marker_columns(names: Sequence[str], wanted: Sequence[str], src: str) -> list[int]:
+    out, missing = [], []
+    for w in wanted:
+        k = _resolve(names, w)
+        if k is None:
+            missing.append(w)
+        out.append(-1 if k is None else k)
+    if missing:
+        raise ValueError(f"{src}: the recording lacks marker(s) {missing} (carry landmarks from the "
+                         "static trial first, or remove them from the map)")  # fmt: skip
+    return out
+
+
+def _fit_residuals(x, args):
+    tree, frames, fidx, offsets, y, w, cframes, cy, cw, jidx, prior, rot_prior, rot0 = args
+    q = jnp.zeros(tree.num_joints, x.dtype).at[jidx].set(x[6:])
+    poses = frame_poses(tree, q, frames)
+    rot = axis_angle_to_matrix(x[3:6])
+    seg = poses[fidx]  # [M, 4, 4]
+    model = jnp.einsum("ij,mj->mi", rot, jnp.einsum("mij,mj->mi", seg[:, :3, :3], offsets) + seg[:, :3, 3]) + x[:3]
+    r_m = (model - jnp.where(jnp.isnan(y), 0.0, y)) * jnp.where(jnp.isnan(y), 0.0, w[:, None])
+    cpos = jnp.einsum("ij,cj->ci", rot, poses[cframes, :3, 3]) + x[:3]
+    r_c = (cpos - jnp.where(jnp.isnan(cy), 0.0, cy)) * jnp.where(jnp.isnan(cy), 0.0, cw[:, None])
+    return jnp.concatenate([r_m.reshape(-1), r_c.reshape(-1), prior * x[6:], rot_prior * (x[3:6] - rot0)])
+
+
+def _fit_sequence(tree, frames, fidx, offsets, y, w, cframes, cy, cw, jidx, lower, upper, x0, prior, rot_prior):
+    rot0 = x0[3:6]
+
+    def body(x, obs):
+        yy, cc = obs
+        args = (tree, frames, fidx, offsets, yy, w, cframes, cc, cw, jidx, prior, rot_prior, rot0)
+        x, _ = bounded_least_squares(_fit_residuals, x, args, lower, upper, bounds="active_set",
+                                     eps1=1e-16, eps2=1e-8, max_steps=60)  # fmt: skip
+        r = _fit_residuals(x, args)
+        return x, (x, r)
+
+    _, (xs, rs) = jax.lax.scan(body, x0, (y, cy))
+    return xs, rs
+
+
+_fit_sequence_jit = jax.jit(_fit_sequence, static_argnums=(1,))
+
+
+def markers_to_mmm(
+    recording: Any,
+    marker_map: str | os.PathLike | Mapping = "markers_ue_adl",
+    *,
+    height: float | None = None,
+    arm_points: Mapping[str, np.ndarray] | None = None,
+    rounds: int = 2,
+    name: str | None = None,
+) -> MarkerFit:
+    """Fit the MMM model to marker trajectories (module docstring) -> MMM motion.
+
+    Args:
+        recording: markers in the MMM axes (``jaxmocap.io.to_project_frame``), with ``names``,
+            ``positions`` [T, M, 3] (m, NaN where missing) and ``fps``; anatomical landmarks of
+            the map must be present (carried from a static trial where needed).
+        marker_map: shipped name, JSON path or dict with ``markers`` (marker -> MMM frame),
+            ``centres`` (MMM joint frame -> ``{"mean": [markers]}``), ``fit_joints``, and
+            ``shoulder`` (side -> marker used in the first pass).
+        height: MMM body height (m); default from the forearm length (elbow to wrist centre).
+        arm_points: optional measured (shoulder, elbow, hand) [T, 3, 3] per side: the hands become
+            the designated TCP targets.
+        rounds: calibrate-and-refit passes after the first fit.
+        name: the motion's name.
+
+    Returns:
+        :class:`MarkerFit` (motion, per-frame marker RMS, calibrated offsets).
+    """
+    d = load_mmm_map(marker_map)
+    src = d.get("source", "marker map")
+    for key in ("markers", "centres", "fit_joints"):
+        if key not in d:
+            raise ValueError(f"{src}: missing field {key!r}")
+    names = list(recording.names)
+    pos = np.asarray(recording.positions, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[-1] != 3 or pos.shape[1] != len(names):
+        raise ValueError(f"positions must have shape [T, {len(names)}, 3], got {pos.shape}")
+    up = getattr(recording, "up_axis", "+z")
+    if up not in (None, "+z"):
+        raise ValueError(f"the recording is +{up} up; rotate it into the MMM axes first (to_project_frame)")
+    n = pos.shape[0]
+    markers = dict(d["markers"])
+    m_names = list(markers)
+    m_cols = _marker_columns(names, m_names, src)
+    centres = dict(d["centres"])
+    c_frames = list(centres)
+    c_obs = []
+    for c in c_frames:
+        spec = centres[c]
+        members = spec["mean"] if isinstance(spec, Mapping) else spec
+        cols = _marker_columns(names, members, f"{src}: centres[{c!r}]")
+        wts = np.asarray(spec.get("weights", [1.0] * len(cols)) if isinstance(spec, Mapping) else [1.0] * len(cols))
+        c_obs.append(np.einsum("k,tkj->tj", wts / wts.sum(), pos[:, cols]))
+    c_obs = np.stack(c_obs, axis=1) if c_obs else np.zeros((n, 0, 3))
+    if height is None:
+        height = 1.75
+        for side, (e, w) in (("right", ("REx_joint", "RWx_joint")), ("left", ("LEx_joint", "LWx_joint"))):
+            if e in c_frames and w in c_frames:
+                fl = np.linalg.norm(c_obs[:, c_frames.index(w)] - c_obs[:, c_frames.index(e)], axis=-1)
+                if np.any(np.isfinite(fl)):
+                    height = float(np.nanmedian(fl)) / _mmm_unit_length(side, "forearm")
+                    break
+    height = _check_height(height)
+    dtype = _default_dtype()
+    model = mmm_model(height, dtype=dtype)
+    tree = model.tree
+    fit_joints = list(d["fit_joints"])
+    for j in fit_joints:
+        tree.joint_index(j)
+    all_frames = tuple(sorted(set(markers.values()) | set(c_frames)))
+    for f in all_frames:
+        tree.frame_index(f)
+    fidx = jnp.asarray([all_frames.index(markers[m]) for m in m_names])
+    cidx = jnp.asarray([all_frames.index(c) for c in c_frames])
+    jidx = jnp.asarray([tree.joint_index(j) for j in fit_joints])
+    lower = jnp.concatenate([jnp.full(6, -jnp.inf, dtype), tree.lower[jidx]])
+    upper = jnp.concatenate([jnp.full(6, jnp.inf, dtype), tree.upper[jidx]])
+    y = jnp.asarray(pos[:, m_cols], dtype)
+    cy = jnp.asarray(c_obs, dtype)
+    # first pass: centres plus the shoulder landmark(s) at the shoulder joint, upright root
+    shoulder = dict(d.get("shoulder", {}))
+    sh_frames, sh_obs = [], []
+    for side, marker in shoulder.items():
+        col = _marker_columns(names, [marker], f"{src}: shoulder")[0]
+        sh_frames.append(_MMM_ARM[side][0])
+        sh_obs.append(pos[:, col])
+    zero_q = tree.zero_configuration()
+    first_frames = tuple(sorted(set(all_frames) | set(sh_frames)))
+    p0f = np.asarray(frame_positions(tree, zero_q, first_frames))
+    anchor = [first_frames.index(f) for f in sh_frames] or [first_frames.index(c_frames[0])]
+    obs0 = np.stack(sh_obs, 1) if sh_obs else c_obs[:, :1]
+    x0 = np.zeros(6 + len(fit_joints))
+    k0 = int(np.argmax(np.all(np.isfinite(obs0), axis=(1, 2))))
+    x0[:3] = np.mean(obs0[k0] - p0f[anchor], axis=0)
+    cfr = tuple(list(c_frames) + list(sh_frames))
+    c1 = jnp.asarray(np.concatenate([c_obs, np.stack(sh_obs, 1)], 1) if sh_obs else c_obs, dtype)
+    cidx1 = jnp.asarray([first_frames.index(f) for f in cfr])
+    cw1 = jnp.asarray([1.0] * len(c_frames) + [0.5] * len(sh_frames), dtype)
+    no_m = jnp.zeros((0, 3), dtype)
+    xs, _ = _fit_sequence_jit(tree, first_frames, jnp.zeros(0, jnp.int32), no_m, jnp.zeros((n, 0, 3), dtype),
+                              jnp.zeros(0, dtype), cidx1, c1, cw1, jidx, lower, upper,
+                              jnp.asarray(x0, dtype), 1e-3, 1.0)  # fmt: skip
+    w_m = jnp.ones(len(m_names), dtype)
+    cw = jnp.full(len(c_frames), 2.0, dtype)
+    rs = None
+    for _ in range(max(1, int(rounds))):
+        offsets = _calibrate(tree, all_frames, fidx, jidx, xs, y, dtype)
+        xs, rs = _fit_sequence_jit(tree, all_frames, fidx, offsets, y, w_m, cidx, cy, cw, jidx, lower, upper,
+                                   xs[0], 1e-3, 1e-3)  # fmt: skip
+    xs = np.asarray(xs)
+    rm = np.asarray(rs)[:, : 3 * len(m_names)].reshape(n, -1, 3)
+    seen = np.all(np.isfinite(pos[:, m_cols]), axis=-1)
+    rms = np.sqrt(np.sum(np.sum(rm * rm, -1) * seen, -1) / np.maximum(seen.sum(-1), 1))
+    motion = MMMMotion(
+        name=name if name is not None else str(d.get("name", "markers")), joint_names=tuple(fit_joints),
+        timestamps=np.arange(n) / _fps(recording.fps), root_position=xs[:, :3],
+        root_rotation=np.asarray(root_rotation_rpy(axis_angle_to_matrix(jnp.asarray(xs[:, 3:6])))),
+        joint_angles=xs[:, 6:], model=MMMModel(path="mmm.xml", processor="Winter", height=height),
+    )  # fmt: skip
+    motion = validate_mmm_motion(motion)
+    motion = motion._replace(tcp_targets=_tcp_targets_from_points(motion, arm_points, dtype))
+    return MarkerFit(motion=motion, residual_rms=rms,
+                     offsets={m: np.asarray(offsets[k]) for k, m in enumerate(m_names)})  # fmt: skip
+
+
+def _calibrate(tree, frames, fidx, jidx, xs, y, dtype) -> Array:
+    """Marker positions in their segment frames: the mean over frames of R^T (y - t)."""
+
+    def local(x, yy):
+        q = jnp.zeros(tree.num_joints, x.dtype).at[jidx].set(x[6:])
+        poses = frame_poses(tree, q, frames)[fidx]
+        rot = axis_angle_to_matrix(x[3:6])
+        world_r = jnp.einsum("ij,mjk->mik", rot, poses[:, :3, :3])
+        world_t = jnp.einsum("ij,mj->mi", rot, poses[:, :3, 3]) + x[:3]
+        return jnp.einsum("mji,mj->mi", world_r, yy - world_t)
+
+    loc = np.asarray(jax.jit(jax.vmap(local))(xs, y))  # [T, M, 3]
+    return jnp.asarray(np.nanmean(loc, axis=0), dtype)
