@@ -195,8 +195,10 @@ def test_jacobian_matches_mj_jac_body(mujoco):
             jac = np.asarray(jacobian(tree, jnp.asarray(q), body))
             if body == "tool":
                 mujoco.mj_jacSite(m, d, jacp, jacr, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, body))
-            else:
-                mujoco.mj_jacBody(m, d, jacp, jacr, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body))
+            else:  # body7 is unnamed: its id is 7
+                b = 7 if body == "body7" else mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
+                mujoco.mj_jacBody(m, d, jacp, jacr, b)
+            assert np.abs(jacp).max() > 0.01
             np.testing.assert_allclose(jac[:3], jacp, rtol=0, atol=1e-9)
             np.testing.assert_allclose(jac[3:], jacr, rtol=0, atol=1e-9)
 

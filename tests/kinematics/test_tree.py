@@ -154,3 +154,12 @@ def test_bad_input(tree, tmp_path):
             "<robot name='x'><link name='a'/><link name='b'/><joint name='p' type='planar'>"
             "<parent link='a'/><child link='b'/></joint></robot>"
         )
+
+
+@pytest.mark.parametrize("n", [257, 1000])
+def test_chunked_batches_match_unchunked(tree, n):
+    """Large batches run in chunks (padded when no divisor fits); results equal per-config FK."""
+    q = _random_q(tree, n, seed=7)
+    big = np.asarray(k.forward_kinematics(tree, q))
+    small = np.concatenate([np.asarray(k.forward_kinematics(tree, q[i : i + 100])) for i in range(0, n, 100)])
+    np.testing.assert_allclose(big, small, atol=1e-15)
