@@ -100,3 +100,14 @@ def fit_upper_body(
 def upper_body_points_sequence(dims: kin.HumanBodyDimensions, poses: kin.UpperBodyPose) -> Array:
     """FK of a pose sequence (leading T axis): (T, 7, 3)."""
     return jax.vmap(kin.upper_body_points, in_axes=(None, 0))(dims, poses)
+
+
+# The project (MMM) frame is x = subject's right, y = forward, z = up; the tracker's body frame
+# (for a frontal view, the camera's orientation) is x = subject's left, y = down, z = backward.
+PROJECT_TO_TRACKER = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, -1.0, 0.0]])
+
+
+def project_to_tracker_frame(points: Float[ArrayLike, "*batch 3"]) -> np.ndarray:
+    """Rotate points from the project (MMM) frame into the tracker's body frame (a proper
+    rotation: right -> -left, forward -> -back, up -> -down)."""
+    return np.asarray(points, dtype=np.float64) @ PROJECT_TO_TRACKER.T

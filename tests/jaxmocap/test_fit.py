@@ -58,3 +58,28 @@ def test_fit_bad_input():
         fit_upper_body(pts, kin.HumanBodyDimensions.from_height(1.7))
     with pytest.raises(ValueError, match="arm lengths"):
         body_dimensions_from_points(np.zeros((2, 7, 3)))
+
+
+# Bandai: both arms have the same lengths, as the tracker's (symmetric) model assumes. CMU 131_01
+# has arms of 0.240 and 0.252 m, which one symmetric model cannot reproduce to 1 mm.
+@pytest.mark.parametrize("name", ["bandai/dataset-2_wave-right-hand_normal_001.bvh",
+                                  "bandai/dataset-2_wave-both-hands_normal_001.bvh"])
+def test_fit_to_real_mocap_reproduces_elbows_and_hands(shared_data, name):
+    """From a real recording: the 7 points, the model configuration, and back within 1 mm."""
+    from jaxmocap.io import extract_upper_body, read_motion, to_project_frame
+    from jaxmocap._fit import project_to_tracker_frame
+
+    rec = to_project_frame(read_motion(shared_data / "motion" / name))
+    pts, present = extract_upper_body(rec)
+    assert present.all()
+    body = project_to_tracker_frame(pts) + np.array([0.0, 0.0, 2.0])
+    dims, poses = fit_upper_body(body)
+    back = np.asarray(upper_body_points_sequence(dims, poses))
+    # bone lengths vary a little in this data (the hand point sits beyond a moving wrist), so
+    # the hand may deviate by that variation; elbows lie exactly on their measured directions
+    lengths = np.linalg.norm(body[:, [3, 6]] - body[:, [2, 5]], axis=-1)
+    spread = np.abs(lengths - lengths.mean(0)).max()
+    err = np.linalg.norm(back - body, axis=-1)
+    assert err[:, [0, 1, 4]].max() < 1e-9
+    assert err[:, [2, 5]].max() < 1e-3
+    assert err[:, [3, 6]].max() < 1e-3 + 2 * spread

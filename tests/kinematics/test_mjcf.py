@@ -229,7 +229,7 @@ def test_path_and_string_agree_and_sites_optional(mujoco, tmp_path):
     assert c.num_frames == a.num_frames - 2
     q = jnp.linspace(-0.3, 0.4, a.num_joints)
     keep = [a.frame_index(n) for n in c.frame_names]
-    np.testing.assert_allclose(forward_kinematics(c, q), forward_kinematics(a, q)[keep], atol=1e-15)
+    np.testing.assert_allclose(forward_kinematics(c, q), forward_kinematics(a, q)[np.array(keep)], atol=1e-15)
 
 
 def test_free_joint_rejected_or_fixed(mujoco):
