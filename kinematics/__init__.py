@@ -92,3 +92,4 @@ from ._urdf_writer import (
     subtree as subtree,
     tree_to_urdf as tree_to_urdf,
 )
+from ._mjcf import tree_from_mjcf as tree_from_mjcf

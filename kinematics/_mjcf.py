@@ -102,7 +102,9 @@ def _compile(mujoco, path_or_xml: str | os.PathLike):
         model = loader()
     except Exception as e:  # mujoco raises ValueError for XML and compile errors, keep any
         msg = str(e).strip().replace("\n", " ")
-        raise ValueError(f"{where}: MuJoCo could not load the MJCF: {type(e).__name__}: {msg}") from None
+        raise ValueError(
+            f"{where}: MuJoCo could not load the MJCF: {type(e).__name__}: {msg}"
+        ) from None
     return model, where
 
 
@@ -187,7 +189,8 @@ def tree_from_mjcf(
                 lo, hi = (float(v) for v in m.jnt_range[joint])
                 if lo > hi:
                     raise ValueError(
-                        f"{where}: joint {joint_names_all[joint]!r} has range lower {lo} > upper {hi}"
+                        f"{where}: joint {joint_names_all[joint]!r} has range lower {lo} > "
+                        f"upper {hi}"
                     )
             else:
                 lo, hi = -np.inf, np.inf
@@ -212,7 +215,9 @@ def tree_from_mjcf(
                     f"slide joints map to a KinematicTree{hint}"
                 )
             if jtype not in (hinge, slide):
-                raise ValueError(f"{where}: joint {jname!r} in body {bname!r} has unknown type {jtype}")
+                raise ValueError(
+                    f"{where}: joint {jname!r} in body {bname!r} has unknown type {jtype}"
+                )
             axis = np.asarray(m.jnt_axis[j], dtype=np.float64)
             norm = float(np.linalg.norm(axis))
             if not norm > 0:

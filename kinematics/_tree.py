@@ -157,6 +157,14 @@ class KinematicTree(eqx.Module):
 
         return tree_from_urdf(urdf, dtype=dtype)
 
+    @classmethod
+    def from_mjcf(cls, mjcf: str, *, dtype=jnp.float64, **kwargs) -> KinematicTree:
+        """Build a tree from an MJCF file path or XML string (compiled by MuJoCo; needs the
+        ``mjcf`` extra). See :func:`kinematics.tree_from_mjcf` for the options."""
+        from ._mjcf import tree_from_mjcf
+
+        return tree_from_mjcf(mjcf, dtype=dtype, **kwargs)
+
 
 def _check_q(tree: KinematicTree, q: ArrayLike) -> Array:
     q = jnp.asarray(q)

@@ -55,10 +55,13 @@ from jaxtyping import Array, Float
 
 from kinematics import (
     MMM_JOINT_GROUPS,
+    KinematicTree,
     axis_angle_to_matrix,
+    fix_joints,
     frame_poses,
     frame_positions,
     mmm_model,
+    remove_frames,
 )
 
 from ._decompose import group_angles
@@ -147,6 +150,22 @@ def _mmm_unit_arm_length(side: str) -> float:
 def _mmm_unit_length(side: str, which: str) -> float:
     """Upper-arm or forearm length of the MMM model per metre of body height."""
     return float(_segments_per_height()[f"{side}_{which}"])
+
+
+def reduced_tree(tree: KinematicTree, frames: Sequence[str], free: Sequence[str]) -> KinematicTree:
+    """The part of ``tree`` that moves ``frames``: other joints frozen at 0, other branches cut.
+
+    Fewer frames and joints make a much smaller graph to compile (the MMM model has ~100 frames
+    and 50 joints; an arm fit needs ~30 frames and ~10 joints). ``free`` joints keep moving and
+    keep their relative order.
+    """
+    keep = set()
+    for f in frames:
+        keep.update(tree.ancestors(f))
+    frozen = fix_joints(tree, [j for j in tree.joint_names if j not in set(free)])
+    cut = [frozen.frame_names[i] for i in range(1, frozen.num_frames)
+           if i not in keep and frozen.parents[i] in keep]  # fmt: skip
+    return remove_frames(frozen, cut) if cut else frozen
 
 
 def _fps(fps: Any) -> float:
@@ -478,34 +497,55 @@ def _marker_columns(names: Sequence[str], wanted: Sequence[str], src: str) -> li
 
 
 def _fit_residuals(x, args):
-    tree, frames, fidx, offsets, y, w, cframes, cy, cw, jidx, prior, rot_prior, rot0 = args
+    tree, frames, fidx, offsets, y, w, cidx, cy, cw, jidx, prior, rot_prior, rot0 = args
     q = jnp.zeros(tree.num_joints, x.dtype).at[jidx].set(x[6:])
     poses = frame_poses(tree, q, frames)
     rot = axis_angle_to_matrix(x[3:6])
     seg = poses[fidx]  # [M, 4, 4]
-    model = jnp.einsum("ij,mj->mi", rot, jnp.einsum("mij,mj->mi", seg[:, :3, :3], offsets) + seg[:, :3, 3]) + x[:3]
-    r_m = (model - jnp.where(jnp.isnan(y), 0.0, y)) * jnp.where(jnp.isnan(y), 0.0, w[:, None])
-    cpos = jnp.einsum("ij,cj->ci", rot, poses[cframes, :3, 3]) + x[:3]
-    r_c = (cpos - jnp.where(jnp.isnan(cy), 0.0, cy)) * jnp.where(jnp.isnan(cy), 0.0, cw[:, None])
+    local = jnp.sum(seg[:, :3, :3] * offsets[:, None, :], axis=-1) + seg[:, :3, 3]
+    model = jnp.sum(rot * local[:, None, :], axis=-1) + x[:3]
+    seen = ~jnp.isnan(y)
+    r_m = (model - jnp.where(seen, y, 0.0)) * jnp.where(seen, w[:, None], 0.0)
+    cpos = jnp.sum(rot * poses[cidx, :3, 3][:, None, :], axis=-1) + x[:3]
+    cseen = ~jnp.isnan(cy)
+    r_c = (cpos - jnp.where(cseen, cy, 0.0)) * jnp.where(cseen, cw[:, None], 0.0)
     return jnp.concatenate([r_m.reshape(-1), r_c.reshape(-1), prior * x[6:], rot_prior * (x[3:6] - rot0)])
 
 
-def _fit_sequence(tree, frames, fidx, offsets, y, w, cframes, cy, cw, jidx, lower, upper, x0, prior, rot_prior):
+def _fit_sequence(tree, frames, fidx, offsets, y, w, cidx, cy, cw, jidx, lower, upper, x0, prior,
+                  rot_prior):  # fmt: skip
+    """Per-frame bounded LM fit, warm-started from the previous frame (lax.scan)."""
     rot0 = x0[3:6]
 
     def body(x, obs):
         yy, cc = obs
-        args = (tree, frames, fidx, offsets, yy, w, cframes, cc, cw, jidx, prior, rot_prior, rot0)
+        args = (tree, frames, fidx, offsets, yy, w, cidx, cc, cw, jidx, prior, rot_prior, rot0)
         x, _ = bounded_least_squares(_fit_residuals, x, args, lower, upper, bounds="active_set",
-                                     eps1=1e-16, eps2=1e-8, max_steps=60)  # fmt: skip
-        r = _fit_residuals(x, args)
-        return x, (x, r)
+                                     eps1=1e-16, eps2=1e-7, max_steps=40)  # fmt: skip
+        return x, (x, _fit_residuals(x, args))
 
     _, (xs, rs) = jax.lax.scan(body, x0, (y, cy))
     return xs, rs
 
 
 _fit_sequence_jit = jax.jit(_fit_sequence, static_argnums=(1,))
+
+
+def _calibrate(tree, frames, fidx, jidx, xs, y):
+    """Marker positions in their segment frames per frame: R_seg^T (y - t_seg)."""
+
+    def local(x, yy):
+        q = jnp.zeros(tree.num_joints, x.dtype).at[jidx].set(x[6:])
+        poses = frame_poses(tree, q, frames)[fidx]
+        rot = axis_angle_to_matrix(x[3:6])
+        world_r = jnp.einsum("ij,mjk->mik", rot, poses[:, :3, :3])
+        world_t = jnp.einsum("ij,mj->mi", rot, poses[:, :3, 3]) + x[:3]
+        return jnp.einsum("mji,mj->mi", world_r, yy - world_t)
+
+    return jax.vmap(local)(xs, y)
+
+
+_calibrate_jit = jax.jit(_calibrate, static_argnums=(1,))
 
 
 def markers_to_mmm(
@@ -525,15 +565,20 @@ def markers_to_mmm(
             the map must be present (carried from a static trial where needed).
         marker_map: shipped name, JSON path or dict with ``markers`` (marker -> MMM frame),
             ``centres`` (MMM joint frame -> ``{"mean": [markers]}``), ``fit_joints``, and
-            ``shoulder`` (side -> marker used in the first pass).
+            ``shoulder`` (side -> marker anchoring the shoulder joint in the first pass).
         height: MMM body height (m); default from the forearm length (elbow to wrist centre).
-        arm_points: optional measured (shoulder, elbow, hand) [T, 3, 3] per side: the hands become
-            the designated TCP targets.
-        rounds: calibrate-and-refit passes after the first fit.
+        arm_points: optional measured (shoulder, elbow, hand) [T, 3, 3] per side: the measured
+            hands become the designated TCP targets (default: the fitted model's hand TCPs, i.e.
+            the hands as the markers place them through the fit).
+        rounds: calibrate-and-refit passes after the first fit (>= 1).
         name: the motion's name.
 
     Returns:
         :class:`MarkerFit` (motion, per-frame marker RMS, calibrated offsets).
+
+    Raises:
+        ValueError: markers of the map missing from the recording, unknown MMM joints or frames,
+            a recording not in the MMM axes.
     """
     d = load_mmm_map(marker_map)
     src = d.get("source", "marker map")
@@ -546,7 +591,9 @@ def markers_to_mmm(
         raise ValueError(f"positions must have shape [T, {len(names)}, 3], got {pos.shape}")
     up = getattr(recording, "up_axis", "+z")
     if up not in (None, "+z"):
-        raise ValueError(f"the recording is +{up} up; rotate it into the MMM axes first (to_project_frame)")
+        raise ValueError(f"the recording is {up} up; rotate it into the MMM axes first (to_project_frame)")
+    if int(rounds) < 1:
+        raise ValueError(f"rounds must be >= 1, got {rounds!r}")
     n = pos.shape[0]
     markers = dict(d["markers"])
     m_names = list(markers)
@@ -560,62 +607,62 @@ def markers_to_mmm(
         cols = _marker_columns(names, members, f"{src}: centres[{c!r}]")
         wts = np.asarray(spec.get("weights", [1.0] * len(cols)) if isinstance(spec, Mapping) else [1.0] * len(cols))
         c_obs.append(np.einsum("k,tkj->tj", wts / wts.sum(), pos[:, cols]))
+    shoulder = dict(d.get("shoulder", {}))
+    for side, marker in shoulder.items():
+        if side not in _SIDES:
+            raise ValueError(f"{src}: shoulder keys must be 'left' or 'right', got {side!r}")
+        c_frames.append(_MMM_ARM[side][0])
+        c_obs.append(pos[:, _marker_columns(names, [marker], f"{src}: shoulder")[0]])
+    n_centres = len(centres)
     c_obs = np.stack(c_obs, axis=1) if c_obs else np.zeros((n, 0, 3))
     if height is None:
         height = 1.75
         for side, (e, w) in (("right", ("REx_joint", "RWx_joint")), ("left", ("LEx_joint", "LWx_joint"))):
-            if e in c_frames and w in c_frames:
+            if e in centres and w in centres:
                 fl = np.linalg.norm(c_obs[:, c_frames.index(w)] - c_obs[:, c_frames.index(e)], axis=-1)
                 if np.any(np.isfinite(fl)):
                     height = float(np.nanmedian(fl)) / _mmm_unit_length(side, "forearm")
                     break
     height = _check_height(height)
     dtype = _default_dtype()
-    model = mmm_model(height, dtype=dtype)
-    tree = model.tree
+    full = mmm_model(height, dtype=dtype).tree
     fit_joints = list(d["fit_joints"])
     for j in fit_joints:
-        tree.joint_index(j)
-    all_frames = tuple(sorted(set(markers.values()) | set(c_frames)))
-    for f in all_frames:
-        tree.frame_index(f)
-    fidx = jnp.asarray([all_frames.index(markers[m]) for m in m_names])
-    cidx = jnp.asarray([all_frames.index(c) for c in c_frames])
-    jidx = jnp.asarray([tree.joint_index(j) for j in fit_joints])
-    lower = jnp.concatenate([jnp.full(6, -jnp.inf, dtype), tree.lower[jidx]])
-    upper = jnp.concatenate([jnp.full(6, jnp.inf, dtype), tree.upper[jidx]])
+        full.joint_index(j)
+    frames = tuple(sorted(set(markers.values()) | set(c_frames)))
+    for f in frames:
+        full.frame_index(f)
+    tree = reduced_tree(full, frames, fit_joints)
+    fidx = jnp.asarray(np.array([frames.index(markers[m]) for m in m_names], dtype=np.int32))
+    cidx = jnp.asarray(np.array([frames.index(c) for c in c_frames], dtype=np.int32))
+    jidx = jnp.asarray(np.array([tree.joint_index(j) for j in fit_joints], dtype=np.int32))
+    lo, hi = np.asarray(tree.lower)[np.asarray(jidx)], np.asarray(tree.upper)[np.asarray(jidx)]
+    lower = jnp.asarray(np.concatenate([np.full(6, -np.inf), lo]), dtype)
+    upper = jnp.asarray(np.concatenate([np.full(6, np.inf), hi]), dtype)
     y = jnp.asarray(pos[:, m_cols], dtype)
     cy = jnp.asarray(c_obs, dtype)
-    # first pass: centres plus the shoulder landmark(s) at the shoulder joint, upright root
-    shoulder = dict(d.get("shoulder", {}))
-    sh_frames, sh_obs = [], []
-    for side, marker in shoulder.items():
-        col = _marker_columns(names, [marker], f"{src}: shoulder")[0]
-        sh_frames.append(_MMM_ARM[side][0])
-        sh_obs.append(pos[:, col])
-    zero_q = tree.zero_configuration()
-    first_frames = tuple(sorted(set(all_frames) | set(sh_frames)))
-    p0f = np.asarray(frame_positions(tree, zero_q, first_frames))
-    anchor = [first_frames.index(f) for f in sh_frames] or [first_frames.index(c_frames[0])]
-    obs0 = np.stack(sh_obs, 1) if sh_obs else c_obs[:, :1]
+    # start: upright, the model's first anchor on its observation in the first frame that has it
+    anchor = c_obs[:, n_centres:] if shoulder else c_obs[:, :1]
+    k0 = int(np.argmax(np.all(np.isfinite(anchor), axis=(1, 2))))
+    zero_pos = np.asarray(frame_positions(tree, tree.zero_configuration(), frames))
+    anchor_frames = c_frames[n_centres:] if shoulder else c_frames[:1]
     x0 = np.zeros(6 + len(fit_joints))
-    k0 = int(np.argmax(np.all(np.isfinite(obs0), axis=(1, 2))))
-    x0[:3] = np.mean(obs0[k0] - p0f[anchor], axis=0)
-    cfr = tuple(list(c_frames) + list(sh_frames))
-    c1 = jnp.asarray(np.concatenate([c_obs, np.stack(sh_obs, 1)], 1) if sh_obs else c_obs, dtype)
-    cidx1 = jnp.asarray([first_frames.index(f) for f in cfr])
-    cw1 = jnp.asarray([1.0] * len(c_frames) + [0.5] * len(sh_frames), dtype)
-    no_m = jnp.zeros((0, 3), dtype)
-    xs, _ = _fit_sequence_jit(tree, first_frames, jnp.zeros(0, jnp.int32), no_m, jnp.zeros((n, 0, 3), dtype),
-                              jnp.zeros(0, dtype), cidx1, c1, cw1, jidx, lower, upper,
-                              jnp.asarray(x0, dtype), 1e-3, 1.0)  # fmt: skip
-    w_m = jnp.ones(len(m_names), dtype)
-    cw = jnp.full(len(c_frames), 2.0, dtype)
-    rs = None
-    for _ in range(max(1, int(rounds))):
-        offsets = _calibrate(tree, all_frames, fidx, jidx, xs, y, dtype)
-        xs, rs = _fit_sequence_jit(tree, all_frames, fidx, offsets, y, w_m, cidx, cy, cw, jidx, lower, upper,
-                                   xs[0], 1e-3, 1e-3)  # fmt: skip
+    x0[:3] = np.nanmean(anchor[k0] - zero_pos[[frames.index(f) for f in anchor_frames]], axis=0)
+    # pass 1: joint centres and shoulder anchors, markers off, root held upright
+    w_off = np.zeros(len(m_names))
+    cw1 = np.r_[np.ones(n_centres), np.full(len(c_frames) - n_centres, 0.5)]
+    offsets = jnp.zeros((len(m_names), 3), dtype)
+    xs, rs = _fit_sequence_jit(tree, frames, fidx, offsets, y, jnp.asarray(w_off, dtype), cidx, cy,
+                               jnp.asarray(cw1, dtype), jidx, lower, upper, jnp.asarray(x0, dtype),
+                               jnp.asarray(1e-3, dtype), jnp.asarray(1.0, dtype))  # fmt: skip
+    # then: calibrate the markers in their segments, refit with markers and centres
+    w_on = jnp.ones(len(m_names), dtype)
+    cw2 = jnp.asarray(np.r_[np.full(n_centres, 2.0), np.zeros(len(c_frames) - n_centres)], dtype)
+    for _ in range(int(rounds)):
+        loc = np.asarray(_calibrate_jit(tree, frames, fidx, jidx, xs, y))
+        offsets = jnp.asarray(np.nanmean(loc, axis=0), dtype)
+        xs, rs = _fit_sequence_jit(tree, frames, fidx, offsets, y, w_on, cidx, cy, cw2, jidx, lower,
+                                   upper, xs[0], jnp.asarray(1e-3, dtype), jnp.asarray(1e-3, dtype))  # fmt: skip
     xs = np.asarray(xs)
     rm = np.asarray(rs)[:, : 3 * len(m_names)].reshape(n, -1, 3)
     seen = np.all(np.isfinite(pos[:, m_cols]), axis=-1)
@@ -630,18 +677,3 @@ def markers_to_mmm(
     motion = motion._replace(tcp_targets=_tcp_targets_from_points(motion, arm_points, dtype))
     return MarkerFit(motion=motion, residual_rms=rms,
                      offsets={m: np.asarray(offsets[k]) for k, m in enumerate(m_names)})  # fmt: skip
-
-
-def _calibrate(tree, frames, fidx, jidx, xs, y, dtype) -> Array:
-    """Marker positions in their segment frames: the mean over frames of R^T (y - t)."""
-
-    def local(x, yy):
-        q = jnp.zeros(tree.num_joints, x.dtype).at[jidx].set(x[6:])
-        poses = frame_poses(tree, q, frames)[fidx]
-        rot = axis_angle_to_matrix(x[3:6])
-        world_r = jnp.einsum("ij,mjk->mik", rot, poses[:, :3, :3])
-        world_t = jnp.einsum("ij,mj->mi", rot, poses[:, :3, 3]) + x[:3]
-        return jnp.einsum("mji,mj->mi", world_r, yy - world_t)
-
-    loc = np.asarray(jax.jit(jax.vmap(local))(xs, y))  # [T, M, 3]
-    return jnp.asarray(np.nanmean(loc, axis=0), dtype)

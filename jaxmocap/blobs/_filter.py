@@ -96,7 +96,10 @@ class BlobParams(eqx.Module):
     gate: Float[Array, ""]
     """Largest accepted distance between refined point and filter estimate (m)."""
     measured_threshold: Float[Array, ""]
-    """Smallest confidence reported as measured."""
+    """Smallest confidence of a blob that stays measured."""
+    entry_threshold: Float[Array, ""]
+    """Smallest confidence of a blob that becomes measured again (hysteresis: a lost hand's
+    search must not settle on a patch of skin-coloured background)."""
     max_surround: Float[Array, ""]
     """Largest skin fraction of the surround (``f_ring``, worse camera) of a measured blob: a
     blob against skin-coloured background cannot be located in depth."""
@@ -150,7 +153,8 @@ class BlobParams(eqx.Module):
         window_scale: float = 1.5,
         head_cut: float = 1.0,
         gate: float = 0.25,
-        measured_threshold: float = 0.35,
+        measured_threshold: float = 0.5,
+        entry_threshold: float = 0.7,
         max_surround: float = 0.3,
         velocity_smoothing: float = 0.5,
         velocity_decay: float = 0.7,
@@ -221,6 +225,7 @@ class BlobParams(eqx.Module):
             ("lost_growth", lost_growth), ("velocity_smoothing", velocity_smoothing),
             ("velocity_decay", velocity_decay), ("measured_threshold", measured_threshold),
             ("coast_decay", coast_decay), ("overlap", overlap), ("max_surround", max_surround),
+            ("entry_threshold", entry_threshold),
         )  # fmt: skip
         for name, value in fractions:
             if not isinstance(value, jax.core.Tracer):
@@ -242,6 +247,7 @@ class BlobParams(eqx.Module):
         self.head_cut = _scalar(head_cut, dtype)
         self.gate = _scalar(gate, dtype)
         self.measured_threshold = _scalar(measured_threshold, dtype)
+        self.entry_threshold = _scalar(entry_threshold, dtype)
         self.max_surround = _scalar(max_surround, dtype)
         self.velocity_smoothing = _scalar(velocity_smoothing, dtype)
         self.velocity_decay = _scalar(velocity_decay, dtype)
@@ -687,7 +693,10 @@ def step(
         frame_ok
         & active
         & ~ambiguous
-        & (confidence >= params.measured_threshold)
+        & (
+            confidence
+            >= jnp.where(state.measured, params.measured_threshold, params.entry_threshold)
+        )
         & (clutter <= params.max_surround)
         & jnp.all(inside, axis=-1)
     )

@@ -1,4 +1,4 @@
-"""tree_from_mjcf against MuJoCo's own forward kinematics (mj_kinematics) and Jacobians (mj_jacBody).
+"""tree_from_mjcf against MuJoCo's own kinematics (mj_kinematics) and Jacobians (mj_jacBody).
 
 The reference is the compiled MjModel run through MuJoCo's C kinematics: body poses xpos/xmat/xquat,
 site poses site_xpos/site_xmat. Tests that need MuJoCo skip when it is not installed.
@@ -161,7 +161,9 @@ def test_fk_matches_mj_kinematics(mujoco):
     # (the last joint of wrist is a slide, so it moves the body frame itself)
     wrist = tree.frame_index("wrist")
     assert tree.ancestors(wrist)[-3:] == (
-        tree.frame_index("wrist/wrist_a"), tree.frame_index("wrist/wrist_b"), wrist
+        tree.frame_index("wrist/wrist_a"),
+        tree.frame_index("wrist/wrist_b"),
+        wrist,
     )
     assert tree.joint_names[tree.frame_joints[wrist]] == "wrist_c"
 
@@ -194,7 +196,9 @@ def test_jacobian_matches_mj_jac_body(mujoco):
         for body in ("tool", "wrist", "link2", "body7"):
             jac = np.asarray(jacobian(tree, jnp.asarray(q), body))
             if body == "tool":
-                mujoco.mj_jacSite(m, d, jacp, jacr, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, body))
+                mujoco.mj_jacSite(
+                    m, d, jacp, jacr, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, body)
+                )
             else:  # body7 is unnamed: its id is 7
                 b = 7 if body == "body7" else mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body)
                 mujoco.mj_jacBody(m, d, jacp, jacr, b)
@@ -229,7 +233,9 @@ def test_path_and_string_agree_and_sites_optional(mujoco, tmp_path):
     assert c.num_frames == a.num_frames - 2
     q = jnp.linspace(-0.3, 0.4, a.num_joints)
     keep = [a.frame_index(n) for n in c.frame_names]
-    np.testing.assert_allclose(forward_kinematics(c, q), forward_kinematics(a, q)[np.array(keep)], atol=1e-15)
+    np.testing.assert_allclose(
+        forward_kinematics(c, q), forward_kinematics(a, q)[np.array(keep)], atol=1e-15
+    )
 
 
 def test_free_joint_rejected_or_fixed(mujoco):
@@ -264,7 +270,9 @@ def test_bad_input(mujoco, tmp_path):
     with pytest.raises(ValueError, match=r"<MJCF string>: MuJoCo could not load"):
         tree_from_mjcf("<mujoco><worldbody><body></worldbody></mujoco>")
     bad = tmp_path / "bad.xml"
-    bad.write_text("<mujoco><worldbody><body><joint type='hinge' range='1'/></body></worldbody></mujoco>")
+    bad.write_text(
+        "<mujoco><worldbody><body><joint type='hinge' range='1'/></body></worldbody></mujoco>"
+    )
     with pytest.raises(ValueError, match="bad.xml: MuJoCo could not load"):
         tree_from_mjcf(bad)
     assert bad.read_text().startswith("<mujoco>")  # never touches the user's file
