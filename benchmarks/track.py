@@ -65,8 +65,8 @@ def _render(tmp: pathlib.Path, motion: str, frames: int, seed: int):
         render_recording(_motion(motion, frames), out, SceneConfig(mismatch="mild", seed=seed), num_frames=frames)
     rec = open_recording(out)
     lefts, rights = rec.read_all()
-    shirt = json.loads((out / "scene.json").read_text())["colours_rgb"]["shirt"]
-    return rec, lefts, rights, shirt
+    colours = json.loads((out / "scene.json").read_text())["colours_rgb"]
+    return rec, lefts, rights, {"shirt_rgb": colours["shirt"], "skin_rgb": colours["skin"]}
 
 
 def _run(model, lefts, rights, key):
@@ -128,7 +128,7 @@ def main(argv=None):
             for name, change in ABLATIONS.items():
                 if args.quick and name != "full" and seed > 0:
                     continue
-                model = CaptureModel.create(rec.rig, shirt_rgb=shirt, config=TrackerConfig(**change))
+                model = CaptureModel.create(rec.rig, **shirt, config=TrackerConfig(**change))
                 out, cs, rs = _run(model, lefts, rights, jr.key(seed))
                 m, el = _metrics(out, gt)
                 for k, key in (("elbow", "elbow_err_mm_mean"), ("hand", "hand_err_mm_mean"),
@@ -187,7 +187,7 @@ def main(argv=None):
     rec, lefts, rights, shirt = _render(tmp, "wave", frames, 0)
     results["particles_fps"] = {}
     for p in counts:
-        model = CaptureModel.create(rec.rig, shirt_rgb=shirt, config=TrackerConfig(num_particles=p))
+        model = CaptureModel.create(rec.rig, **shirt, config=TrackerConfig(num_particles=p))
         _, _, rs = _run(model, lefts, rights, jr.key(0))
         results["particles_fps"][str(p)] = len(lefts) / rs
     results["paper"] = {"fps": 15, "particles": 150, "runs": 4}

@@ -56,6 +56,7 @@ class CaptureModel(eqx.Module):
         rig: StereoRig,
         *,
         shirt_rgb=None,
+        skin_rgb=None,
         first_frame: np.ndarray | None = None,
         shirt_region=None,
         height: float = 1.75,
@@ -66,7 +67,9 @@ class CaptureModel(eqx.Module):
 
         The shirt colour model comes from ``shirt_rgb`` (a colour), or is learned from
         ``shirt_region`` (box ``(x, y, w, h)`` or mask) of ``first_frame``; one of them is needed
-        (the figure-ground segmentation of Section II-B depends on it).
+        (the figure-ground segmentation of Section II-B depends on it). The skin model is
+        ``skin_rgb`` with tolerances (:func:`jaxmocap.images.colour_model_from_rgb`) when given,
+        else the broad default skin model.
         """
         if shirt_rgb is not None:
             shirt = colour_model_from_rgb(shirt_rgb)
@@ -77,7 +80,7 @@ class CaptureModel(eqx.Module):
         dims = kin.HumanBodyDimensions.from_height(height)
         model = cls(
             rig=rig,
-            images=ImagePipeline(shirt),
+            images=ImagePipeline(shirt, None if skin_rgb is None else colour_model_from_rgb(skin_rgb)),
             blobs=blob_tracking.BlobParams.from_body(rig, dims, **blob_kwargs),
             dims=dims,
             config=config or TrackerConfig(),
@@ -181,24 +184,25 @@ class TrackResult(NamedTuple):
     """(T, 2) frames whose arm estimate should not be trusted (see tracker.unreliable_frames)."""
 
 
-def _model_for_recording(rec: Recording, shirt_rgb, config) -> CaptureModel:
-    if shirt_rgb is None:
-        meta = rec.path / "scene.json"
-        if meta.is_file():
-            import json
+def _model_for_recording(rec: Recording, shirt_rgb, config, skin_rgb=None) -> CaptureModel:
+    meta = rec.path / "scene.json"
+    if (shirt_rgb is None or skin_rgb is None) and meta.is_file():
+        import json
 
-            shirt_rgb = json.loads(meta.read_text())["colours_rgb"]["shirt"]
+        colours = json.loads(meta.read_text())["colours_rgb"]
+        shirt_rgb = colours["shirt"] if shirt_rgb is None else shirt_rgb
+        skin_rgb = colours.get("skin") if skin_rgb is None else skin_rgb
     if shirt_rgb is None:
         raise ValueError(
             f"{rec.path}: the shirt colour is needed for figure-ground segmentation; pass shirt_rgb "
             "(e.g. --shirt-rgb R,G,B) or a CaptureModel"
         )
-    return CaptureModel.create(rec.rig, shirt_rgb=shirt_rgb, config=config)
+    return CaptureModel.create(rec.rig, shirt_rgb=shirt_rgb, skin_rgb=skin_rgb, config=config)
 
 
 def track(recording: str | os.PathLike | Recording, model: CaptureModel | None = None, *,
           key: PRNGKeyArray | None = None, chunk: int = 32, shirt_rgb=None,
-          config: TrackerConfig | None = None, progress: bool = False,
+          config: TrackerConfig | None = None, progress: bool = False, skin_rgb=None,
           stop: int | None = None) -> TrackResult:  # fmt: skip
     """Track both arms through a recording folder, streaming it chunk by chunk.
 
@@ -212,7 +216,7 @@ def track(recording: str | os.PathLike | Recording, model: CaptureModel | None =
         stop: track only the first ``stop`` frames.
     """
     rec = recording if isinstance(recording, Recording) else open_recording(recording)
-    model = model or _model_for_recording(rec, shirt_rgb, config)
+    model = model or _model_for_recording(rec, shirt_rgb, config, skin_rgb)
     if (model.rig.left.width, model.rig.left.height) != rec.size:
         raise ValueError(f"{rec.path}: images are {rec.size} but the capture model's rig is "
                          f"{(model.rig.left.width, model.rig.left.height)}")  # fmt: skip

@@ -127,16 +127,21 @@ def _chain_tcp_jvp(primals, tangents):
     return tcp, jnp.sum(jac * dq, axis=-1)
 
 
-def grid_tcps(chain: SerialChain, values: Float[Array, "n 3"]) -> Float[Array, "M 3"]:
+def grid_tcps(chain: SerialChain, values: Float[Array, "n 3"]) -> Float[Array, "3 M"]:
     """TCP of every configuration of the grid ``values[k, c_k]`` (3^n of them, joint 0 the most
-    significant index), exactly, from the tip backwards: 3 + 9 + ... + 3^n point transforms."""
-    pts = chain.tip[None, :]
+    significant index), exactly, from the tip backwards: 3 + 9 + ... + 3^n point transforms.
+
+    Returns coordinates first, [3, 3^n] (the long axis last is what vectorises on a CPU).
+    """
+    pts = chain.tip[:, None]  # (3, m)
     for k in range(chain.num_joints - 1, -1, -1):
         f, axis, v = chain.fixed[k], chain.axes[k], values[k]
+        m = pts.shape[1]
         if chain.prismatic[k]:
-            local = pts[None, :, :] + v[:, None, None] * axis
+            local = pts[None, :, :] + v[:, None, None] * axis[None, :, None]  # (c, 3, m)
         else:
-            rot = _rodrigues(axis, v)  # (3, 3, 3)
-            local = jnp.sum(rot[:, None, :, :] * pts[None, :, None, :], axis=-1)  # (3, m, 3)
-        pts = (jnp.sum(f[:3, :3] * local[..., None, :], axis=-1) + f[:3, 3]).reshape(-1, 3)
+            rot = _rodrigues(axis, v)  # (c, 3, 3)
+            local = jnp.sum(rot[:, :, :, None] * pts[None, None, :, :], axis=2)  # (c, 3, m)
+        world = jnp.sum(f[None, :3, :3, None] * local[:, None, :, :], axis=2) + f[None, :3, 3, None]
+        pts = jnp.moveaxis(world, 0, 1).reshape(3, 3 * m)  # index c * m + m'
     return pts

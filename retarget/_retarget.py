@@ -26,6 +26,7 @@ one, like the head, and not optimised: paper B keeps the hip fixed).
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 from typing import NamedTuple
 
@@ -39,8 +40,10 @@ from kinematics import KinematicTree, frame_poses, frame_positions, mmm_model
 
 from ._baselines import jacobian_transpose_arm, one_to_one_arm
 from ._joint_map import RobotModel, map_configuration, measured_joints, mmm_frames_needed
+from ._converters import reduced_tree
 from ._mmm_motion import MMMMotion, root_transforms, validate_mmm_motion
 from ._solve import ArmFrame, ArmKinematics, ArmSolution, SolverConfig, solve_arm, stackable
+from ._solve import _pure_position as _pure_position_error
 
 METHODS = ("optimized", "one_to_one", "jacobian_transpose")
 """Retargeting methods: paper B's optimisation and the two baselines it compares against."""
@@ -125,6 +128,11 @@ def mmm_configurations(motion: MMMMotion, mmm_tree: KinematicTree) -> np.ndarray
     return q
 
 
+def _reduced_configurations(motion: MMMMotion, full: KinematicTree, reduced: KinematicTree) -> np.ndarray:
+    q = mmm_configurations(motion, full)
+    return q[:, [full.joint_index(n) for n in reduced.joint_names]]
+
+
 def _frame_problem(robot: RobotModel, mmm_tree: KinematicTree, l_human: Array, zero_poses: Array,
                    q_mmm: Array, root: Array, given: Array):  # fmt: skip
     """(reference [J], targets [A, 3]) for one frame; ``given`` [A, 3] is NaN where absent."""
@@ -143,6 +151,18 @@ def _frame_problem(robot: RobotModel, mmm_tree: KinematicTree, l_human: Array, z
         v = zero_poses[at[body], :3, :3] @ body_rot.T @ (hand - shoulder)
         targets.append(arm.shoulder_local + (arm.length / l_human[a]) * (arm.target_rotation @ v))
     return ref, jnp.stack(targets)
+
+
+def mapping_tree(robot: RobotModel, height: float) -> KinematicTree:
+    """The MMM model at ``height`` cut down to what the robot's mapping reads (faster to compile):
+    the frames of :func:`mmm_frames_needed`, the arm frames and the frames of linear entries'
+    joints, with every joint on their paths."""
+    full = mmm_model(float(height), dtype=robot.tree.origins.dtype).tree
+    frames = set(mmm_frames_needed(robot))
+    for arm in robot.arms:
+        frames.update(arm.mmm_frames)
+    frames.update(full.frame_names[full.joint_frame(n)] for n in robot.linear_mmm)
+    return reduced_tree(full, sorted(frames), full.joint_names)
 
 
 def _zero_poses(robot: RobotModel, mmm_tree: KinematicTree) -> Array:
@@ -176,16 +196,16 @@ def retarget_problem(
     if not (isinstance(h, (int, float)) and np.isfinite(h) and h > 0):
         raise ValueError(f"height must be a positive number of metres, got {h!r}")
     dtype = robot.tree.origins.dtype
-    mmm = mmm_model(float(h), dtype=dtype)
-    q_mmm = mmm_configurations(m, mmm.tree)
+    tree = mapping_tree(robot, float(h))
+    q_mmm = _reduced_configurations(m, mmm_model(float(h), dtype=dtype).tree, tree)
     root = root_transforms(m)
     n_frames = len(m.timestamps)
     given = np.full((n_frames, len(robot.arms), 3), np.nan)
     for a, arm in enumerate(robot.arms):
         if arm.target in m.tcp_targets:
             given[:, a] = m.tcp_targets[arm.target]
-    l_human = _human_arm_lengths(mmm.tree, robot)
-    ref, targets = _frame_problems(robot, mmm.tree, jnp.asarray(l_human, dtype), _zero_poses(robot, mmm.tree),
+    l_human = _human_arm_lengths(tree, robot)
+    ref, targets = _frame_problems(robot, tree, jnp.asarray(l_human, dtype), _zero_poses(robot, tree),
                                    jnp.asarray(q_mmm, dtype),
                                    jnp.asarray(root, dtype), jnp.asarray(given, dtype))  # fmt: skip
     measured = measured_joints(robot, m.joint_names)
@@ -307,9 +327,35 @@ def retarget(
         robot, motion, unmeasured_weight=config.unmeasured_weight)
     kins = arm_kinematics(robot)
     idx = tuple(a.joint_index for a in robot.arms)
-    solve = _solve_scan if online else _solve_batch
-    sols = solve(method, config, kins, idx, problem.weights, problem.reference, problem.targets)
+    if online:
+        sols = _solve_scan(method, config, kins, idx, problem.weights, problem.reference, problem.targets)
+        return _assemble(robot, problem, sols, method)
+    # batch: under vmap a cond runs both branches, so the reachability solve is run afterwards on
+    # the frames that need it only
+    quick = dataclasses.replace(config, check_reachability=False)
+    sols = _solve_batch(method, quick, kins, idx, problem.weights, problem.reference, problem.targets)
+    if config.check_reachability:
+        reach = np.asarray(sols.reachable).copy()
+        for a, kin in enumerate(kins):
+            need = np.flatnonzero(~reach[:, a])
+            if len(need):
+                pad = _bucket(len(need))
+                rows = np.concatenate([need, np.full(pad - len(need), need[-1])])
+                ok = _reach_batch(config, kin, problem.targets[rows, a], sols.q[rows, a])
+                reach[need, a] = np.asarray(ok)[: len(need)]
+        sols = sols._replace(reachable=jnp.asarray(reach))
     return _assemble(robot, problem, sols, method)
+
+
+def _bucket(n: int) -> int:
+    """Padded batch size (powers of two from 8) so that compiled solves are reused."""
+    return max(8, 1 << (int(n) - 1).bit_length())
+
+
+@eqx.filter_jit
+def _reach_batch(config, kin, targets, starts):
+    fn = lambda t, q0: _pure_position_error(kin, t, q0, config) <= config.reach_tolerance  # noqa: E731
+    return jax.vmap(fn)(targets, starts)
 
 
 def retarget_online(robot: RobotModel, motion: MMMMotion | RetargetProblem,
@@ -367,19 +413,22 @@ class OnlineRetargeter:
                  config: SolverConfig = SolverConfig()):  # fmt: skip
         dtype = robot.tree.origins.dtype
         self.robot, self.config = robot, config
-        self.mmm = mmm_model(float(height), dtype=dtype)
+        self.mmm_tree = mapping_tree(robot, float(height))
+        full = mmm_model(float(height), dtype=dtype).tree
         probe = MMMMotion(name="online", joint_names=tuple(joint_names), timestamps=np.zeros(1),
                           root_position=np.zeros((1, 3)), root_rotation=np.zeros((1, 3)),
                           joint_angles=np.zeros((1, len(tuple(joint_names)))))  # fmt: skip
-        mmm_configurations(probe, self.mmm.tree)  # raises on unknown names
+        mmm_configurations(probe, full)  # raises on unknown names
         self.joint_names = tuple(joint_names)
-        self._cols = jnp.asarray([self.mmm.tree.joint_index(n) for n in self.joint_names])
+        kept = set(self.mmm_tree.joint_names)
+        self._src = np.array([k for k, n in enumerate(self.joint_names) if n in kept], dtype=int)
+        self._cols = jnp.asarray([self.mmm_tree.joint_index(self.joint_names[k]) for k in self._src], dtype=jnp.int32)
         measured = measured_joints(robot, self.joint_names)
         self.measured = measured
         self._weights = jnp.asarray(np.stack([np.where(measured[list(a.joint_index)], 1.0, config.unmeasured_weight)
                                               for a in robot.arms]), dtype)  # fmt: skip
-        self._l_human = jnp.asarray(_human_arm_lengths(self.mmm.tree, robot), dtype)
-        self._zero = _zero_poses(robot, self.mmm.tree)
+        self._l_human = jnp.asarray(_human_arm_lengths(self.mmm_tree, robot), dtype)
+        self._zero = _zero_poses(robot, self.mmm_tree)
         self._dtype = dtype
         self.reset()
 
@@ -404,10 +453,10 @@ class OnlineRetargeter:
         a = jnp.asarray(angles, self._dtype)
         if a.shape != (len(self.joint_names),):
             raise ValueError(f"angles must have shape ({len(self.joint_names)},), got {a.shape}")
-        q_mmm = jnp.zeros(self.mmm.tree.num_joints, self._dtype).at[self._cols].set(a)
+        q_mmm = jnp.zeros(self.mmm_tree.num_joints, self._dtype).at[self._cols].set(a[self._src])
         root = jnp.eye(4, dtype=self._dtype) if root_pose is None else jnp.asarray(root_pose, self._dtype)
         given = (jnp.full((len(self.robot.arms), 3), jnp.nan, self._dtype) if tcp_targets is None
                  else jnp.asarray(tcp_targets, self._dtype))  # fmt: skip
-        self._state, out = _online_step(self.robot, self.mmm.tree, self._l_human, self._zero, self.config,
+        self._state, out = _online_step(self.robot, self.mmm_tree, self._l_human, self._zero, self.config,
                                         self._weights, self._state, q_mmm, root, given)  # fmt: skip
         return out

@@ -351,7 +351,7 @@ def _grid_sum(terms: Array) -> Array:
     return out
 
 
-def factored_candidate_tcps(kin: ArmKinematics, values: Float[Array, "n 3"]) -> Float[Array, "M 3"]:
+def factored_candidate_tcps(kin: ArmKinematics, values: Float[Array, "n 3"]) -> Float[Array, "3 M"]:
     """TCP of every candidate of the grid ``values`` (3 per joint), exactly, without 3^n FKs
     (:func:`retarget._chain.grid_tcps`)."""
     return grid_tcps(kin.chain, values)
@@ -376,11 +376,11 @@ def candidate_scores(
                                              tcp_weight))(cands, tcps)  # fmt: skip
         dist = jnp.sqrt(jnp.sum((ref[None, :] - cands) ** 2, axis=-1))
         return cands, s - dist, values, ref
-    tcps = factored_candidate_tcps(kin, values)
+    tcps = factored_candidate_tcps(kin, values)  # [3, M]
     d = values - ref[:, None]  # [n, 3]
     joint = _grid_sum(frame.weights[:, None] * d * d) / (n * math.pi**2)
-    dp = tcps - frame.target[None, :]
-    tcp = tcp_weight * jnp.sum(dp * dp, axis=-1) / (3.0 * (2.0 * kin.length) ** 2)
+    dp = tcps - frame.target[:, None]
+    tcp = tcp_weight * jnp.sum(dp * dp, axis=0) / (3.0 * (2.0 * kin.length) ** 2)
     dist = jnp.sqrt(_grid_sum(d * d))
     return None, 2.0 - joint - tcp - dist, values, ref
 

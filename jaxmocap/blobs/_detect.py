@@ -21,6 +21,7 @@ knowing where they are.
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float
@@ -178,7 +179,7 @@ def skin_peaks(
     dtype = jnp.result_type(float)
     centre = jnp.stack([j * cell - 0.5, i * cell - 0.5], axis=-1).astype(dtype)
     radius = best_r.reshape(-1)[idx].astype(dtype)
-    centre = jnp.stack([mean_shift_centre(m, centre[k], radius[k]) for k in range(max_peaks)])
+    centre = jax.vmap(lambda c, r: mean_shift_centre(m, c, r))(centre, radius)
     return SkinPeaks(centre=centre, radius=radius, score=score, valid=score >= min_score)
 
 

@@ -138,11 +138,13 @@ def make_room(
     shelf_x = -door_x * float(rng.uniform(0.6, 1.1))
     x0, y0 = px(shelf_x - 0.6, 2.0)
     x1, y1 = px(shelf_x + 0.6, 0.1)
-    cv2.rectangle(wall, (x0, y0), (x1, y1), (90, 60, 35), -1)
+    # wood is skin-coloured: a wooden shelf only with distractors, a painted one otherwise
+    shelf_col, board_col = ((90, 60, 35), (60, 40, 25)) if distractors else ((55, 75, 95), (35, 45, 60))
+    cv2.rectangle(wall, (x0, y0), (x1, y1), shelf_col, -1)
     for k in range(5):
         sy = y0 + 8 + k * (y1 - y0 - 16) // 5
         sy1 = y0 + 8 + (k + 1) * (y1 - y0 - 16) // 5 - 6
-        cv2.rectangle(wall, (x0 + 6, sy1), (x1 - 6, sy1 + 6), (60, 40, 25), -1)
+        cv2.rectangle(wall, (x0 + 6, sy1), (x1 - 6, sy1 + 6), board_col, -1)
         xb = x0 + 8
         while xb < x1 - 14:
             bw = int(rng.integers(6, 16))
