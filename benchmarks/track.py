@@ -123,12 +123,12 @@ def main(argv=None):
     curves = {}
     for motion in MOTIONS:
         for seed in range(seeds):
-            rec, lefts, rights, shirt = _render(tmp, motion, frames, seed)
+            rec, lefts, rights, colours = _render(tmp, motion, frames, seed)
             gt = rec.ground_truth.joints_left_cam
             for name, change in ABLATIONS.items():
                 if args.quick and name != "full" and seed > 0:
                     continue
-                model = CaptureModel.create(rec.rig, **shirt, config=TrackerConfig(**change))
+                model = CaptureModel.create(rec.rig, **colours, config=TrackerConfig(**change))
                 out, cs, rs = _run(model, lefts, rights, jr.key(seed))
                 m, el = _metrics(out, gt)
                 for k, key in (("elbow", "elbow_err_mm_mean"), ("hand", "hand_err_mm_mean"),
@@ -163,8 +163,8 @@ def main(argv=None):
     })
 
     # static pose: std of the estimated angles while the person does not move
-    rec, lefts, rights, shirt = _render(tmp, "static", frames, 0)
-    model = CaptureModel.create(rec.rig, shirt_rgb=shirt)
+    rec, lefts, rights, colours = _render(tmp, "static", frames, 0)
+    model = CaptureModel.create(rec.rig, **colours)
     out, _, _ = _run(model, lefts, rights, jr.key(0))
     settle = min(10, frames // 4)
     results["static_std_rad"] = np.asarray(out.arm_angles[settle:]).std(axis=0).mean(axis=0).tolist()
@@ -184,10 +184,10 @@ def main(argv=None):
 
     # particle counts
     counts = (150, 500) if args.quick else (150, 500, 1000)
-    rec, lefts, rights, shirt = _render(tmp, "wave", frames, 0)
+    rec, lefts, rights, colours = _render(tmp, "wave", frames, 0)
     results["particles_fps"] = {}
     for p in counts:
-        model = CaptureModel.create(rec.rig, **shirt, config=TrackerConfig(num_particles=p))
+        model = CaptureModel.create(rec.rig, **colours, config=TrackerConfig(num_particles=p))
         _, _, rs = _run(model, lefts, rights, jr.key(0))
         results["particles_fps"][str(p)] = len(lefts) / rs
     results["paper"] = {"fps": 15, "particles": 150, "runs": 4}
