@@ -54,9 +54,11 @@ def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
     hand = res.joints[:, 6].astype(np.float64)
     t = np.arange(len(hand)) / res.fps
     model = dmp.learn_dmp(t, hand, num_basis=min(30, len(hand) // 2))
-    demo = dmp.rollout(model, num_steps=len(hand))
+    # the DMP reaches its goal at t = tau (the demonstration's duration)
+    steps = len(hand)
+    demo = dmp.rollout(model, num_steps=len(hand), dt=1.0 / res.fps)
     goal = hand[-1] + np.array([0.10, -0.05, 0.0])
-    reach = dmp.rollout(model, goal=goal, num_steps=len(hand))
+    reach = dmp.rollout(model, goal=goal, num_steps=steps, dt=1.0 / res.fps)
     y_demo, y_new = np.asarray(demo.y), np.asarray(reach.y)
     rows = np.concatenate([np.asarray(reach.t)[:, None], y_new], axis=1)
     np.savetxt(out / "dmp_reach.csv", rows, delimiter=",", header="time_s,x_m,y_m,z_m", comments="", fmt="%.6g")
@@ -74,7 +76,7 @@ def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
     fig.savefig(figs / "dmp_reach.png", dpi=90)
     plt.close(fig)
     return {
-        "reproduction_rmse_mm": float(np.sqrt(np.mean((y_demo - hand) ** 2)) * 1000),
+        "reproduction_rmse_mm": float(np.sqrt(np.mean((y_demo[: len(hand)] - hand) ** 2)) * 1000),
         "new_goal_err_mm": float(np.linalg.norm(y_new[-1] - goal) * 1000),
         "variant": model.variant,
     }
@@ -143,6 +145,6 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
           f"{t['elbow_err_mm_p95']:.1f})  hand {t['hand_err_mm_mean']:.1f} mm  fail {100 * t['fail_frac']:.1f} %")  # fmt: skip
     d = summary["dmp"]
     print(f"  dmp        reproduction {d['reproduction_rmse_mm']:.2f} mm RMSE, new goal reached within "
-          f"{d['new_goal_err_mm']:.2f} mm")
+          f"{d['new_goal_err_mm']:.2f} mm at t = tau")
     print(f"  time       render {timings['render_s']:.1f} s, track {timings['track_s']:.1f} s (incl. compile)")
     return 0

@@ -141,7 +141,9 @@ def grid_tcps(chain: SerialChain, values: Float[Array, "n 3"]) -> Float[Array, "
             local = pts[None, :, :] + v[:, None, None] * axis[None, :, None]  # (c, 3, m)
         else:
             rot = _rodrigues(axis, v)  # (c, 3, 3)
-            local = jnp.sum(rot[:, :, :, None] * pts[None, None, :, :], axis=2)  # (c, 3, m)
-        world = jnp.sum(f[None, :3, :3, None] * local[:, None, :, :], axis=2) + f[None, :3, 3, None]
+            local = (rot[:, :, 0, None] * pts[None, 0:1, :] + rot[:, :, 1, None] * pts[None, 1:2, :]
+                     + rot[:, :, 2, None] * pts[None, 2:3, :])  # (c, 3, m)  # fmt: skip
+        world = (f[None, :3, 0, None] * local[:, 0:1, :] + f[None, :3, 1, None] * local[:, 1:2, :]
+                 + f[None, :3, 2, None] * local[:, 2:3, :] + f[None, :3, 3, None])  # fmt: skip
         pts = jnp.moveaxis(world, 0, 1).reshape(3, 3 * m)  # index c * m + m'
     return pts
