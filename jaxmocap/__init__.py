@@ -1,8 +1,37 @@
-"""jaxmocap: stereo markerless upper-body motion capture, MMM retargeting and DMP reaching in JAX."""
+"""jaxmocap: stereo markerless upper-body motion capture, MMM retargeting and DMP reaching in JAX.
+
+Subpackages: :mod:`jaxmocap.cameras`, :mod:`jaxmocap.io` (mocap files), :mod:`jaxmocap.scene`
+(synthetic stereo with ground truth), :mod:`jaxmocap.images` (skin, shirt, gradient maps),
+:mod:`jaxmocap.blobs` (3-D hand/head tracking), :mod:`jaxmocap.tracker` (the arm filters).
+"""
 
 from importlib.metadata import PackageNotFoundError, version as _version
 
-from . import cameras as cameras, io as io
+from . import blobs as blobs, cameras as cameras, images as images, io as io, scene as scene, tracker as tracker
+from ._capture import (
+    CaptureFrame as CaptureFrame,
+    CaptureModel as CaptureModel,
+    CaptureState as CaptureState,
+    TrackResult as TrackResult,
+    capture_init as capture_init,
+    capture_sequence as capture_sequence,
+    capture_step as capture_step,
+    track as track,
+)
+from ._fit import (
+    body_dimensions_from_points as body_dimensions_from_points,
+    fit_upper_body as fit_upper_body,
+    project_to_tracker_frame as project_to_tracker_frame,
+)
+from ._recording import (
+    GT_JOINT_NAMES as GT_JOINT_NAMES,
+    GroundTruth as GroundTruth,
+    Recording as Recording,
+    RecordingWriter as RecordingWriter,
+    open_recording as open_recording,
+    read_ground_truth as read_ground_truth,
+    write_ground_truth as write_ground_truth,
+)
 
 
 try:

@@ -42,7 +42,7 @@ from ._baselines import jacobian_transpose_arm, one_to_one_arm
 from ._joint_map import RobotModel, map_configuration, measured_joints, mmm_frames_needed
 from ._converters import reduced_tree
 from ._mmm_motion import MMMMotion, root_transforms, validate_mmm_motion
-from ._solve import ArmFrame, ArmKinematics, ArmSolution, SolverConfig, solve_arm, stackable
+from ._solve import ArmFrame, ArmKinematics, ArmSolution, SolverConfig, solve_arm, solve_arms
 from ._solve import _pure_position as _pure_position_error
 
 METHODS = ("optimized", "one_to_one", "jacobian_transpose")
@@ -234,18 +234,9 @@ def _arm_solver(method: str):
 
 
 def _solve_frame(method: str, config: SolverConfig, kins, idx, weights, ref, prev, targets, warm=None):
-    fn = _arm_solver(method)
     frames = tuple(ArmFrame(ref[jnp.asarray(i)], prev[jnp.asarray(i)], targets[a], weights[a])
                    for a, i in enumerate(idx))  # fmt: skip
-    if len(kins) > 1 and stackable(kins):
-        stack = lambda xs: jax.tree.map(lambda *v: jnp.stack(v), *xs)  # noqa: E731
-        if warm is None:
-            sol = jax.vmap(lambda k, f: fn(config, k, f))(stack(kins), stack(frames))
-        else:
-            sol = jax.vmap(lambda k, f, w: fn(config, k, f, w))(stack(kins), stack(frames), warm)
-        return sol
-    sols = [fn(config, k, f, None if warm is None else warm[a]) for a, (k, f) in enumerate(zip(kins, frames))]
-    return jax.tree.map(lambda *v: jnp.stack(v), *sols)
+    return solve_arms(config, kins, frames, warm, _arm_solver(method))
 
 
 @eqx.filter_jit

@@ -38,6 +38,7 @@ import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
+import dataclasses
 import itertools
 
 import equinox as eqx
@@ -477,17 +478,28 @@ def solve_arms(
     config: SolverConfig,
     kins: tuple[ArmKinematics, ...],
     frames: tuple[ArmFrame, ...],
-    warm: tuple[Array, ...] | None = None,
-) -> tuple[ArmSolution, ...]:
-    """:func:`solve_arm` for every arm of one frame (vmapped over the arms when stackable)."""
+    warm: Array | None = None,
+    solver: Callable = None,
+) -> ArmSolution:
+    """``solver`` (default :func:`solve_arm`) for every arm of one frame, stacked over arms.
+
+    Arms with one chain structure are vmapped; the reachability check runs after the vmap, one
+    ``lax.cond`` per arm, so that the pure-position solve only runs for arms that miss their
+    target (under vmap a cond would run both branches).
+    """
+    fn = solve_arm if solver is None else solver
+    quick = dataclasses.replace(config, check_reachability=False)
     if len(kins) > 1 and stackable(kins):
-        stack = lambda xs: jax.tree.map(lambda *a: jnp.stack(a), *xs)  # noqa: E731
-        k, f = stack(kins), stack(frames)
+        stack = lambda xs: jax.tree.map(lambda *v: jnp.stack(v), *xs)  # noqa: E731
         if warm is None:
-            sol = jax.vmap(lambda kk, ff: solve_arm(config, kk, ff))(k, f)
+            sol = jax.vmap(lambda k, f: fn(quick, k, f))(stack(kins), stack(frames))
         else:
-            sol = jax.vmap(lambda kk, ff, ww: solve_arm(config, kk, ff, ww))(k, f, jnp.stack(warm))
-        return tuple(jax.tree.map(lambda x: x[i], sol) for i in range(len(kins)))
-    if warm is None:
-        return tuple(solve_arm(config, k, f) for k, f in zip(kins, frames))
-    return tuple(solve_arm(config, k, f, w) for k, f, w in zip(kins, frames, warm))
+            sol = jax.vmap(lambda k, f, w: fn(quick, k, f, w))(stack(kins), stack(frames), warm)
+    else:
+        sols = [fn(quick, k, f, None if warm is None else warm[a]) for a, (k, f) in enumerate(zip(kins, frames))]
+        sol = jax.tree.map(lambda *v: jnp.stack(v), *sols)
+    if config.check_reachability:
+        reach = [reachable(k, f.target, sol.q[a], sol.tcp_error[a], config)
+                 for a, (k, f) in enumerate(zip(kins, frames))]  # fmt: skip
+        sol = sol._replace(reachable=jnp.stack(reach))
+    return sol
