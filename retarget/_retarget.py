@@ -373,7 +373,11 @@ class _OnlineState(NamedTuple):
 
 
 @eqx.filter_jit
-def _online_step(robot, mmm_tree, l_human, zero_poses, config, weights, state, q_mmm, root, given):
+def _online_step(robot, mmm_tree, l_human, zero_poses, config, weights, state, src, cols, angles, root,
+                 given):  # fmt: skip
+    q_mmm = jnp.zeros(mmm_tree.num_joints, angles.dtype).at[cols].set(angles[src])
+    root = jnp.eye(4, dtype=angles.dtype) if root is None else root
+    given = jnp.full((len(robot.arms), 3), jnp.nan, angles.dtype) if given is None else given
     ref, targets = _frame_problem(robot, mmm_tree, l_human, zero_poses, q_mmm, root, given)
     kins = arm_kinematics(robot)
     idx = tuple(a.joint_index for a in robot.arms)
@@ -414,13 +418,14 @@ class OnlineRetargeter:
         kept = set(self.mmm_tree.joint_names)
         self._src = np.array([k for k, n in enumerate(self.joint_names) if n in kept], dtype=int)
         self._cols = jnp.asarray([self.mmm_tree.joint_index(self.joint_names[k]) for k in self._src], dtype=jnp.int32)
+        self._src_j = jnp.asarray(self._src, dtype=jnp.int32)
         measured = measured_joints(robot, self.joint_names)
         self.measured = measured
         self._weights = jnp.asarray(np.stack([np.where(measured[list(a.joint_index)], 1.0, config.unmeasured_weight)
                                               for a in robot.arms]), dtype)  # fmt: skip
         self._l_human = jnp.asarray(_human_arm_lengths(self.mmm_tree, robot), dtype)
         self._zero = _zero_poses(robot, self.mmm_tree)
-        self._dtype = dtype
+        self._dtype = np.dtype(dtype)
         self.reset()
 
     def reset(self) -> None:
@@ -441,13 +446,16 @@ class OnlineRetargeter:
         Returns:
             :class:`OnlineOutput` (robot q, TCP error and reachability per arm).
         """
-        a = jnp.asarray(angles, self._dtype)
+        a = np.asarray(angles, dtype=self._dtype)
         if a.shape != (len(self.joint_names),):
             raise ValueError(f"angles must have shape ({len(self.joint_names)},), got {a.shape}")
-        q_mmm = jnp.zeros(self.mmm_tree.num_joints, self._dtype).at[self._cols].set(a[self._src])
-        root = jnp.eye(4, dtype=self._dtype) if root_pose is None else jnp.asarray(root_pose, self._dtype)
-        given = (jnp.full((len(self.robot.arms), 3), jnp.nan, self._dtype) if tcp_targets is None
-                 else jnp.asarray(tcp_targets, self._dtype))  # fmt: skip
+        root = None if root_pose is None else np.asarray(root_pose, dtype=self._dtype)
+        if root is not None and root.shape != (4, 4):
+            raise ValueError(f"root_pose must be a 4x4 transform, got shape {root.shape}")
+        given = None if tcp_targets is None else np.asarray(tcp_targets, dtype=self._dtype)
+        if given is not None and given.shape != (len(self.robot.arms), 3):
+            raise ValueError(f"tcp_targets must have shape ({len(self.robot.arms)}, 3), got {given.shape}")
         self._state, out = _online_step(self.robot, self.mmm_tree, self._l_human, self._zero, self.config,
-                                        self._weights, self._state, q_mmm, root, given)  # fmt: skip
+                                        self._weights, self._state, self._src_j, self._cols, a, root,
+                                        given)  # fmt: skip
         return out
