@@ -48,6 +48,7 @@ from ._converters import bvh_to_mmm as bvh_to_mmm
 from ._converters import list_mmm_maps as list_mmm_maps
 from ._converters import load_mmm_map as load_mmm_map
 from ._converters import markers_to_mmm as markers_to_mmm
+from ._converters import tcp_targets_from_points as tcp_targets_from_points
 from ._converters import tracker_to_mmm as tracker_to_mmm
 from ._decompose import group_angles as group_angles
 from ._decompose import group_rotation as group_rotation

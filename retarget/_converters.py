@@ -181,14 +181,25 @@ def _check_height(height: float) -> float:
     return float(height)
 
 
-def _tcp_targets_from_points(
-    motion: MMMMotion, arm_points: Mapping[str, np.ndarray] | None, dtype
+def tcp_targets_from_points(
+    motion: MMMMotion, arm_points: Mapping[str, np.ndarray] | None, dtype=None
 ) -> dict[str, np.ndarray]:
-    """Designated TCP targets: measured shoulder -> hand vectors, scaled to the MMM arm, placed at
-    the MMM model's shoulder (with the motion's root pose).
+    """Designated TCP targets from measured arm points (paper B's MMM extension).
 
-    ``arm_points[side]`` is [T, 3, 3]: (shoulder, elbow, hand) per frame in the motion's world.
+    The measured shoulder -> hand vector, scaled by the MMM arm length over the subject's
+    (median shoulder-elbow + elbow-hand over frames), is placed at the MMM model's shoulder (root
+    pose applied). Frames without a measurement get the model's own hand.
+
+    Args:
+        motion: the MMM motion (its joints and root pose place the model's shoulders).
+        arm_points: per side ("left", "right"), [T, 3, 3]: (shoulder, elbow, hand) per frame in
+            the motion's world (m).
+        dtype: computation dtype (default float64 with x64 on).
+
+    Returns:
+        {"Hand_L_TCP" / "Hand_R_TCP": [T, 3]} for the sides given.
     """
+    dtype = dtype or _default_dtype()
     if not arm_points:
         return {}
     m = validate_mmm_motion(motion)
@@ -307,7 +318,7 @@ def tracker_to_mmm(
         for side, (s, e, h) in (("left", (1, 2, 3)), ("right", (4, 5, 6))):
             body = np.einsum("tji,tkj->tki", rb, points[:, [s, e, h]])  # R_b^T p
             arm_points[side] = np.einsum("ij,tkj->tki", c, body)
-        motion = motion._replace(tcp_targets=_tcp_targets_from_points(motion, arm_points, dtype))
+        motion = motion._replace(tcp_targets=tcp_targets_from_points(motion, arm_points, dtype))
     return validate_mmm_motion(motion)
 
 
@@ -467,7 +478,7 @@ def bvh_to_mmm(
         model=MMMModel(path="mmm.xml", processor="Winter", height=height),
     )  # fmt: skip
     motion = validate_mmm_motion(motion)
-    return motion._replace(tcp_targets=_tcp_targets_from_points(motion, arm_points, dtype))
+    return motion._replace(tcp_targets=tcp_targets_from_points(motion, arm_points, dtype))
 
 
 # ----------------------------------------------------------------------------- markers
@@ -674,6 +685,6 @@ def markers_to_mmm(
         joint_angles=xs[:, 6:], model=MMMModel(path="mmm.xml", processor="Winter", height=height),
     )  # fmt: skip
     motion = validate_mmm_motion(motion)
-    motion = motion._replace(tcp_targets=_tcp_targets_from_points(motion, arm_points, dtype))
+    motion = motion._replace(tcp_targets=tcp_targets_from_points(motion, arm_points, dtype))
     return MarkerFit(motion=motion, residual_rms=rms,
                      offsets={m: np.asarray(offsets[k]) for k, m in enumerate(m_names)})  # fmt: skip

@@ -86,7 +86,7 @@ def _local_max(x: Array) -> Array:
 
 def mean_shift_centre(
     mask: Bool[Array, "H W"], centre: Float[Array, "2"], radius: Float[Array, ""], *,
-    samples: int = 48, iterations: int = 2,
+    samples: int = 64, iterations: int = 2,
 ) -> Float[Array, "2"]:  # fmt: skip
     """Move ``centre`` to the centroid of the skin pixels in the disc of radius ``1.5 radius``.
 

@@ -108,7 +108,8 @@ class BlobParams(eqx.Module):
     velocity_decay: Float[Array, ""]
     """Velocity factor per frame while a blob is not measured."""
     coast_decay: Float[Array, ""]
-    """Velocity factor per frame while a hand is ambiguous (it coasts through a crossing)."""
+    """Velocity factor per frame while a hand is ambiguous (crossing hands, a hand over the
+    face)."""
     overlap: Float[Array, ""]
     """A hand is ambiguous when its projected disc and another blob's are closer than
     ``overlap * (r_b + r_j)`` in either image."""
@@ -158,7 +159,7 @@ class BlobParams(eqx.Module):
         max_surround: float = 0.3,
         velocity_smoothing: float = 0.5,
         velocity_decay: float = 0.7,
-        coast_decay: float = 0.9,
+        coast_decay: float = 0.8,
         overlap: float = 0.8,
         fps: float = 30.0,
         depth_range: tuple[float, float] = (0.4, 6.0),
@@ -286,7 +287,8 @@ class BlobState(NamedTuple):
     lost: Int[Array, " 3"]
     """Frames since the blob was last measured (0 when measured this frame)."""
     measured: Bool[Array, " 3"]
-    """Whether the blob was measured in the last frame."""
+    """Whether the filter took a measurement in the last frame (for the head this includes
+    frames in which a hand covers it, which :class:`BlobInfo` reports as not measured)."""
 
 
 class BlobInfo(NamedTuple):
@@ -675,7 +677,11 @@ def step(
     gap = jnp.sqrt(jnp.sum((est_pix[:, None] - est_pix[None, :]) ** 2, axis=-1))  # (3, 3, 2)
     touching = gap < params.overlap * (est_r[:, None] + est_r[None, :])
     pair = active[:, None] & active[None, :] & ~jnp.eye(NUM_BLOBS, dtype=bool)
-    ambiguous = jnp.any(jnp.any(touching, axis=-1) & pair, axis=-1) & (blob_ids != HEAD)
+    overlapped = jnp.any(jnp.any(touching, axis=-1) & pair, axis=-1)
+    ambiguous = overlapped & (blob_ids != HEAD)
+    # the head is still tracked under a hand, but its centroid then includes hand pixels:
+    # it is not reported as a measurement
+    covered = overlapped & (blob_ids == HEAD)
 
     # 4. refinement; pixels are shared out among the unambiguous active blobs
     claimers = active & ~ambiguous
@@ -689,7 +695,7 @@ def step(
     )
     confidence = jnp.min(jnp.clip(q, 0.0, 1.0), axis=-1)
     clutter = jnp.max(f_in - q, axis=-1)  # skin fraction of the surround, worse camera
-    measured = (
+    measured = (  # the filter takes the measurement
         frame_ok
         & active
         & ~ambiguous
@@ -700,11 +706,16 @@ def step(
         & (clutter <= params.max_surround)
         & jnp.all(inside, axis=-1)
     )
-    # measured: the refined point, the cloud moved with it; otherwise coast on the prediction
-    # with the unweighted, spreading cloud (a hidden hand must not be pulled onto other skin)
-    position = jnp.where(measured[:, None], refined, predicted)
+    reported = measured & ~covered
+    # measured: the refined point, the cloud moved with it. Ambiguous: the filter's own estimate,
+    # which stays on the merged skin region and picks the hand up when it leaves it. Otherwise
+    # (hidden, out of view, lost): coast on the prediction with the unweighted, spreading cloud,
+    # so that a hidden hand's filter is not pulled onto other skin.
+    position = jnp.where(measured[:, None], refined, jnp.where(ambiguous[:, None], est, predicted))
     new_parts = jnp.where(
-        measured[:, None, None], res_parts + (refined - est)[:, None, :], pred_parts
+        measured[:, None, None],
+        res_parts + (refined - est)[:, None, :],
+        jnp.where(ambiguous[:, None, None], res_parts, pred_parts),
     )
     displacement = (position - state.position) / params.dt
     v_meas = (
@@ -751,7 +762,7 @@ def step(
     new_state = BlobState(particles=new_parts, position=position, velocity=velocity, lost=lost,
                           measured=measured)  # fmt: skip
     info = BlobInfo(position=position, confidence=jnp.where(frame_ok, confidence, 0.0),
-                    measured=measured, pixels=pix)  # fmt: skip
+                    measured=reported & ~seeded, pixels=pix)  # fmt: skip
     return new_state, info
 
 
@@ -768,7 +779,8 @@ def track_blobs(
         params: tracker parameters.
         features: image features of ``T`` stereo frames (``skin`` ``(T, 2, H, W)``,
             ``valid`` ``(T, 2)``), e.g. ``jax.vmap(process_stereo, in_axes=(None, 0, 0))``.
-        key: PRNG key; frame ``t`` uses ``fold_in(key, t)``.
+        key: PRNG key; frame ``t`` uses ``fold_in(key, t)``, the initialisation
+            ``fold_in(key, 2**31 - 1)``.
         state: state to continue from (e.g. the last chunk's); None initialises from frame 0.
 
     Returns:
@@ -785,7 +797,7 @@ def track_blobs(
         raise ValueError("features hold no frames")
     if state is None:
         first = jax.tree_util.tree_map(lambda x: x[0], features)
-        state = init(params, first, key=jax.random.fold_in(key, -1 % (2**31)))
+        state = init(params, first, key=jax.random.fold_in(key, 2**31 - 1))
     frames = jnp.arange(T)
 
     def body(s, xs):

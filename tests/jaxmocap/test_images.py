@@ -30,7 +30,9 @@ def cluttered_image(seed: int, h: int = 240, w: int = 320) -> np.ndarray:
         if rng.random() < 0.5:
             cv2.rectangle(img, (int(x0), int(y0)), (int(x1), int(y1)), c, -1)
         else:
-            cv2.line(img, (int(x0), int(y0)), (int(x1), int(y1)), c, int(rng.integers(1, 5)), cv2.LINE_AA)
+            cv2.line(
+                img, (int(x0), int(y0)), (int(x1), int(y1)), c, int(rng.integers(1, 5)), cv2.LINE_AA
+            )
     s = w / 320
     torso = np.array([[125, 100], [195, 100], [210, 240], [110, 240]]) * s
     cv2.fillPoly(img, [torso.astype(np.int32)], SHIRT_RGB, cv2.LINE_AA)
@@ -129,8 +131,12 @@ def test_colour_mask_matches_inrange(model, seed):
 
 def test_colour_mask_on_rendered_frames(rendered_frames):
     frames, colours = rendered_frames
-    for model in (ji.skin_model_from_rgb(colours["skin"]), ji.colour_model_from_rgb(colours["shirt"]),
-                  ji.default_skin_model()):  # fmt: skip
+    models = (
+        ji.skin_model_from_rgb(colours["skin"]),
+        ji.colour_model_from_rgb(colours["shirt"]),
+        ji.default_skin_model(),
+    )
+    for model in models:
         for left, right in frames:
             for img in (left, right):
                 hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
@@ -259,13 +265,18 @@ def test_pipeline_matches_opencv_on_synthetic_images():
         feats = _compare(cluttered_image(seed), pipe)
         g = np.asarray(feats.gradient)
         assert g.min() >= 0.0 and g.max() <= 1.0 and g.max() > 0.5
-        # edges only near the shirt: nothing far from the torso survives
-        assert np.all(g[:60, :60] == 0.0)
+        # edges survive only on the figure (the dilated shirt mask), and do survive there
+        img = cluttered_image(seed)
+        shirt = cv_in_model(cv2.cvtColor(img, cv2.COLOR_RGB2HSV), pipe.shirt).astype(np.uint8)
+        figure = cv2.dilate(shirt, np.ones((9, 9), np.uint8)) > 0
+        assert np.all(g[~figure] == 0.0) and g[figure].max() > 0.5
 
 
 def test_pipeline_matches_opencv_on_rendered_frames(rendered_frames):
     frames, colours = rendered_frames
-    pipe = ji.ImagePipeline.from_shirt_colour(colours["shirt"], skin=ji.skin_model_from_rgb(colours["skin"]))
+    pipe = ji.ImagePipeline.from_shirt_colour(
+        colours["shirt"], skin=ji.skin_model_from_rgb(colours["skin"])
+    )
     for left, right in frames:
         for img in (left, right):
             feats = _compare(img, pipe)
@@ -304,7 +315,9 @@ def test_colour_models_are_data_not_recompiled():
     out = f(ji.ImagePipeline.from_shirt_colour((150, 30, 40)), img)
     assert f._cache_size() == n
     hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
-    np.testing.assert_array_equal(out.shirt, cv_in_model(hsv, ji.colour_model_from_rgb((150, 30, 40))))
+    np.testing.assert_array_equal(
+        out.shirt, cv_in_model(hsv, ji.colour_model_from_rgb((150, 30, 40)))
+    )
 
 
 def test_pipeline_bad_input_and_blank_frames():
