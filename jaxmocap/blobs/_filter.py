@@ -119,12 +119,17 @@ class BlobParams(eqx.Module):
     """Admissible depth (m) of a blob in front of the cameras."""
     reach: Float[Array, ""]
     """Largest distance of a hand from the head when (re)initialising (m)."""
+    side_penalty: Float[Array, ""]
+    """Extra cost (m) of re-seeding a hand on the other hand's side of the head."""
     size_tolerance: Float[Array, ""]
     """A candidate fits blob ``b`` if its metric radius is within ``[R_b / t, R_b * t]``."""
     init_spread: Float[Array, ""]
     """Standard deviation of the particle cloud around a (re)initialised blob (m)."""
     reacquire_after: Int[Array, ""]
     """Frames a blob must be lost before it is re-seeded from the skin blob candidates."""
+    max_coast: Int[Array, ""]
+    """Frames an ambiguous hand stays active (coasting through a crossing) before it may be
+    re-seeded like a lost one."""
     num_particles: int = eqx.field(static=True)
     """Particles per blob."""
     cell: int = eqx.field(static=True)
@@ -165,8 +170,10 @@ class BlobParams(eqx.Module):
         depth_range: tuple[float, float] = (0.4, 6.0),
         reach: float = 1.1,
         size_tolerance: float = 1.8,
+        side_penalty: float = 0.3,
         init_spread: float = 0.01,
         reacquire_after: int = 3,
+        max_coast: int = 10,
         num_particles: int = 128,
         cell: int = 2,
         window_samples: int = 64,
@@ -195,6 +202,7 @@ class BlobParams(eqx.Module):
             "exclusion": exclusion, "window_scale": window_scale, "gate": gate, "fps": fps,
             "head_cut": head_cut,
             "reach": reach, "size_tolerance": size_tolerance, "init_spread": init_spread,
+            "side_penalty": side_penalty,
         }  # fmt: skip
         for name, value in positive.items():
             if not isinstance(value, jax.core.Tracer):
@@ -218,6 +226,7 @@ class BlobParams(eqx.Module):
             ("window_samples", window_samples, 4),
             ("mean_shift_iterations", mean_shift_iterations, 0), ("detect_cell", detect_cell, 1),
             ("max_candidates", max_candidates, 3), ("reacquire_after", reacquire_after, 1),
+            ("max_coast", max_coast, 1),
         )  # fmt: skip
         for name, value, lo in integers:
             if isinstance(value, bool) or int(value) != value or value < lo:
@@ -258,8 +267,10 @@ class BlobParams(eqx.Module):
         self.depth_range = jnp.asarray(z, dtype=dtype)
         self.reach = _scalar(reach, dtype)
         self.size_tolerance = _scalar(size_tolerance, dtype)
+        self.side_penalty = _scalar(side_penalty, dtype)
         self.init_spread = _scalar(init_spread, dtype)
         self.reacquire_after = jnp.asarray(reacquire_after, dtype=jnp.int32)
+        self.max_coast = jnp.asarray(max_coast, dtype=jnp.int32)
         self.num_particles = int(num_particles)
         self.cell = int(cell)
         self.window_samples = int(window_samples)
@@ -289,6 +300,8 @@ class BlobState(NamedTuple):
     measured: Bool[Array, " 3"]
     """Whether the filter took a measurement in the last frame (for the head this includes
     frames in which a hand covers it, which :class:`BlobInfo` reports as not measured)."""
+    ambiguous: Bool[Array, " 3"]
+    """Whether the hand overlapped another blob in the images in the last frame."""
 
 
 class BlobInfo(NamedTuple):
@@ -351,10 +364,28 @@ def _exclusion(params: BlobParams, b: Array, X: Array, others: Array, active: Ar
     return jnp.sum(jnp.where(use, term, 0.0), axis=-1)
 
 
+def _face_exclusion(params, b, pix: Array, others: Array, active: Array) -> Array:
+    """For a hand: ``sum_c log(1 - exp(-d_c^2 / (2 (e r_head,c)^2)))`` with ``d_c`` the image
+    distance to the head's projection. A hand filter is pushed off the face in the images, so
+    that it does not settle on the face (which a hand-sized box nearer the camera also fits)
+    and picks the hand up as soon as it leaves the face."""
+    head = others[HEAD]
+    r_head = _projected_radius(params, head, params.radius[HEAD])  # (2,)
+    hp = jnp.stack([project(cam, head).pixels for cam in (params.rig.left, params.rig.right)])
+    d2 = jnp.sum((pix - hp) ** 2, axis=-1)  # (*n, 2)
+    sig = params.exclusion * r_head
+    term = jnp.sum(jnp.log(jnp.maximum(1.0 - jnp.exp(-d2 / (2.0 * sig * sig)), 1e-6)), axis=-1)
+    return jnp.where((b != HEAD) & active[HEAD], term, 0.0)
+
+
 def _log_likelihood(params, tables, b, X, others, active):
-    q, _, _, _ = _scores(params, tables, X, params.radius[b])
+    q, _, _, pix = _scores(params, tables, X, params.radius[b])
     e = 1.0 - jnp.clip(q, 0.0, 1.0)
-    return -params.sharpness * jnp.sum(e * e, axis=-1) + _exclusion(params, b, X, others, active)
+    return (
+        -params.sharpness * jnp.sum(e * e, axis=-1)
+        + _exclusion(params, b, X, others, active)
+        + _face_exclusion(params, b, pix, others, active)
+    )
 
 
 def systematic_resample(key: PRNGKeyArray, log_weights: Float[Array, " P"], num: int) -> Array:
@@ -552,8 +583,10 @@ def _assign(params: BlobParams, cand: BlobCandidates) -> tuple[Array, Array]:
 
 
 def _reacquire_one(params, cand: BlobCandidates, b, positions, active, last):
-    """Best candidate for a lost blob ``b``: right size, apart from the active blobs, hands
-    on their side of the head and within reach; the closest to where ``b`` was last."""
+    """Best candidate for a lost blob ``b``: right size, apart from the active blobs and (hands)
+    within reach of the head; the nearest to where ``b`` was last, a candidate on the wrong side
+    of the head counting ``side_penalty`` metres farther (arms may be crossed, so this is a
+    preference, not a rule)."""
     fits = _fits(params, cand, b)
     d2 = jnp.sum((cand.position[:, None, :] - positions[None]) ** 2, -1)  # (K, 3)
     min_sep = params.radius[b] + params.radius
@@ -561,12 +594,13 @@ def _reacquire_one(params, cand: BlobCandidates, b, positions, active, last):
     head = positions[HEAD]
     head_on = active[HEAD]
     reach = jnp.sum((cand.position - head) ** 2, -1) < params.reach**2
-    side = jnp.where(b == LEFT_HAND, cand.position[:, 0] > head[0],
-                     cand.position[:, 0] < head[0])  # fmt: skip
-    hand_ok = jnp.where(head_on, reach & side, True)
-    ok = fits & apart & jnp.where(b == HEAD, True, hand_ok)
-    dist = jnp.sum((cand.position - last) ** 2, -1)
-    i = jnp.argmin(jnp.where(ok, dist, jnp.inf))
+    own_side = jnp.where(b == LEFT_HAND, cand.position[:, 0] > head[0],
+                         cand.position[:, 0] < head[0])  # fmt: skip
+    is_hand = jnp.asarray(b != HEAD)
+    ok = fits & apart & (reach | ~head_on | ~is_hand)
+    cost = jnp.sqrt(jnp.sum((cand.position - last) ** 2, -1))
+    cost = cost + jnp.where(is_hand & head_on & ~own_side, params.side_penalty, 0.0)
+    i = jnp.argmin(jnp.where(ok, cost, jnp.inf))
     return cand.position[i], ok[i]
 
 
@@ -623,8 +657,9 @@ def init(params: BlobParams, obs: ImageFeatures, *, key: PRNGKeyArray) -> BlobSt
     keys = jax.random.split(key, NUM_BLOBS)
     parts = jax.vmap(lambda k, c: _seed(k, c, params.init_spread, params.num_particles))(keys, pos)
     lost = jnp.where(found, 0, params.reacquire_after).astype(jnp.int32)
+    none = jnp.zeros((NUM_BLOBS,), bool)
     return BlobState(particles=parts, position=pos, velocity=jnp.zeros_like(pos), lost=lost,
-                     measured=jnp.zeros((NUM_BLOBS,), bool))  # fmt: skip
+                     measured=none, ambiguous=none)  # fmt: skip
 
 
 def step(
@@ -655,7 +690,10 @@ def step(
     pred_parts = state.particles + (state.velocity * params.dt)[:, None, :]
     pred_parts = pred_parts + sigma[:, None, None] * noise
     predicted = state.position + state.velocity * params.dt
-    active = state.lost < params.reacquire_after
+    # a blob is active (tracked, excluding the others) until it has been lost for
+    # reacquire_after frames; a hand coasting through an overlap stays active for max_coast
+    coasting = state.ambiguous & (state.lost < params.max_coast)
+    active = (state.lost < params.reacquire_after) | coasting
 
     # 2.-3. likelihood, estimate, resampling (vmapped over blobs, particles inside)
     def one_blob(b, parts, k):
@@ -727,22 +765,22 @@ def step(
         v_meas,
         jnp.where(measured[:, None], state.velocity, state.velocity * decay),
     )
-    # ambiguous frames do not count as lost: the blob coasts and keeps its identity
-    lost = jnp.where(measured, 0, jnp.where(ambiguous, state.lost, state.lost + 1))
-    lost = lost.astype(jnp.int32)
+    lost = jnp.where(measured, 0, state.lost + 1).astype(jnp.int32)
 
     # 6. re-initialisation of blobs lost for long enough
-    need = (lost >= params.reacquire_after) & frame_ok
+    need = (lost >= params.reacquire_after) & ~(ambiguous & (lost < params.max_coast)) & frame_ok
 
     def reacquire(_):
         cand = detect_candidates(params, obs)
         act = ~need | measured
-        pos_r, ok_r = [], []
-        for b in range(NUM_BLOBS):
-            p, ok = _reacquire_one(params, cand, b, position, act, state.position[b])
-            pos_r.append(p)
-            ok_r.append(ok)
-        return jnp.stack(pos_r), jnp.stack(ok_r) & need
+        pos, got = position, jnp.zeros((NUM_BLOBS,), bool)
+        for b in range(NUM_BLOBS):  # in turn, so that two lost hands cannot take one blob
+            p, ok = _reacquire_one(params, cand, b, pos, act, state.position[b])
+            ok = ok & need[b]
+            pos = pos.at[b].set(jnp.where(ok, p, pos[b]))
+            act = act.at[b].set(act[b] | ok)
+            got = got.at[b].set(ok)
+        return pos, got
 
     seed_pos, seeded = lax.cond(
         jnp.any(need), reacquire, lambda _: (position, jnp.zeros((NUM_BLOBS,), bool)), None
@@ -760,7 +798,7 @@ def step(
         [project(cam, position).pixels for cam in (params.rig.left, params.rig.right)], axis=1
     )
     new_state = BlobState(particles=new_parts, position=position, velocity=velocity, lost=lost,
-                          measured=measured)  # fmt: skip
+                          measured=measured, ambiguous=ambiguous & ~seeded)  # fmt: skip
     info = BlobInfo(position=position, confidence=jnp.where(frame_ok, confidence, 0.0),
                     measured=reported & ~seeded, pixels=pix)  # fmt: skip
     return new_state, info
