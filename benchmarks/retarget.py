@@ -6,7 +6,9 @@ wave_left01 (v2.0 XML) and the ezc3d Vicon C3D test file. Each is converted into
 (retarget converters; marker files by the MMM model fit), with the measured hands as designated
 TCP targets where the capture gives them, then mapped onto ARMAR-IIIb by
 
-* ``optimized``: paper B's candidates + bounded LM at the operating weight ``--tcp-weight``;
+* ``optimized``: paper B's candidates + bounded LM at the operating weight ``--tcp-weight`` with the
+  goal-directed extension ``--tcp-tolerance`` (re-solve with a raised TCP weight where the TCP
+  misses by more);
 * ``optimized_paper_weight``: the same at paper B's weights (lambda = 1);
 * ``one_to_one``, ``jacobian_transpose``: the baselines of paper B;
 * ``peer_pytorch_kinematics``: pytorch-kinematics' damped least-squares IK (PseudoInverseIK,
@@ -53,8 +55,11 @@ DATA = os.environ.get(
     "JAXMOCAP_SHARED_DATA",
     os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "..", "shared", "data"),
 )
-OPERATING_TCP_WEIGHT = 10.0
+OPERATING_TCP_WEIGHT = 3.0
 """lambda of Eq. 1 for the ``optimized`` rows (paper B: 1; see the weight sweep)."""
+OPERATING_TCP_TOLERANCE = 0.02
+"""SolverConfig.tcp_tolerance of the ``optimized`` rows (m): frames whose optimum misses the target
+by more are re-solved with the TCP weight raised (paper B: none)."""
 
 
 # ----------------------------------------------------------------------------- motions
@@ -292,7 +297,7 @@ def ablations(robot, problem, weight: float, repeats: int) -> dict:
 # ----------------------------------------------------------------------------- plots
 
 
-def plot_figures(robot, motions, weight: float, sweep: dict, outdir: str) -> list[str]:
+def plot_figures(robot, motions, weight: float, tolerance: float, sweep: dict, outdir: str) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -304,7 +309,7 @@ def plot_figures(robot, motions, weight: float, sweep: dict, outdir: str) -> lis
              ("fig6_markerless_dof", rt.select_joints(motions["bandai_wave_right_hand"],
               ["LSx_joint", "LSz_joint", "LSy_joint", "LEx_joint", "RSx_joint", "RSz_joint", "RSy_joint", "REx_joint"]),
               "markerless joint set (shoulder 3 + elbow 1 per arm; Bandai wave)")]  # fmt: skip
-    cfg = rt.SolverConfig(tcp_weight=weight)
+    cfg = rt.SolverConfig(tcp_weight=weight, tcp_tolerance=tolerance)
     for fname, motion, title in cases:
         problem = rt.retarget_problem(robot, motion)
         a = 1  # right arm, as paper B's plots
@@ -330,20 +335,24 @@ def plot_figures(robot, motions, weight: float, sweep: dict, outdir: str) -> lis
         files.append(path)
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for name, rows in sweep.items():
-        ws = sorted(rows, key=float)
+        ws = sorted((w for w in rows if w != "operating"), key=float)
         je = [rows[w]["joint_err_deg_mean"] for w in ws]
         ax[0].plot(je, [rows[w]["tcp_err_mm_max"] for w in ws], "o-", label=name)
         ax[1].plot(je, [rows[w]["tcp_err_mm_mean"] for w in ws], "o-", label=name)
         for k, w in enumerate(ws):
             if float(w) in (1.0, weight):
-                mark = "paper B (lambda=1)" if float(w) == 1.0 else f"operating (lambda={weight:g})"
+                mark = "paper B (lambda=1)" if float(w) == 1.0 else f"lambda={weight:g}"
                 ax[0].annotate(mark, (je[k], rows[w]["tcp_err_mm_max"]), fontsize=7)
+        op = rows.get("operating")
+        if op:
+            ax[0].plot([op["joint_err_deg_mean"]], [op["tcp_err_mm_max"]], "k*")
+            ax[1].plot([op["joint_err_deg_mean"]], [op["tcp_err_mm_mean"]], "k*")
     for a_ in ax:
         a_.axvline(2.0, color="k", lw=0.5, ls="--")
         a_.set_xlabel("mean joint error per DoF (deg)")
         a_.legend(fontsize=7)
     ax[0].axhline(25.0, color="k", lw=0.5, ls="--")
-    ax[0].set(ylabel="max TCP error (mm)", title="trade-off over the TCP weight lambda")
+    ax[0].set(ylabel="max TCP error (mm)", title="trade-off over the TCP weight lambda (* = operating point)")
     ax[1].set(ylabel="mean TCP error (mm)")
     fig.tight_layout()
     path = os.path.join(outdir, "weight_tradeoff.png")
@@ -363,6 +372,9 @@ def main(argv=None):
     ap.add_argument("--plots", metavar="DIR", help="write paper B Fig. 5/6 analogues and the weight curve")
     ap.add_argument("--tcp-weight", type=float, default=OPERATING_TCP_WEIGHT,
                     help=f"lambda of the optimized rows (default {OPERATING_TCP_WEIGHT:g}; paper B: 1)")
+    ap.add_argument("--tcp-tolerance", type=float, default=OPERATING_TCP_TOLERANCE,
+                    help=f"re-solve tolerance (m) of the optimized rows (default {OPERATING_TCP_TOLERANCE:g}; "
+                         "inf: off, as paper B)")
     args = ap.parse_args(argv)
     repeats = 2 if args.quick else 5
     online_frames = 150 if args.quick else 100000
@@ -371,7 +383,7 @@ def main(argv=None):
     motions = {k: v[0] for k, v in loaded.items()}
     t_load = time.perf_counter() - t_start
     robot = rt.robot_model("armar3b")
-    cfg = rt.SolverConfig(tcp_weight=args.tcp_weight)
+    cfg = rt.SolverConfig(tcp_weight=args.tcp_weight, tcp_tolerance=args.tcp_tolerance)
     cfg_paper = rt.SolverConfig(tcp_weight=1.0)
     result = {"motions": {}}
     fps, online, compile_s = [], [], []
@@ -430,13 +442,14 @@ def main(argv=None):
         base = rt.retarget(robot, problem, cfg)
         sweep[name] = {str(w): metrics(rt.retarget(robot, problem, rt.SolverConfig(tcp_weight=w)), base.reachable,
                                        active) for w in weights}  # fmt: skip
+        sweep[name]["operating"] = metrics(base, base.reachable, active)
     result["weight_sweep"] = sweep
     result["ablations_mmm_wave_left01"] = ablations(
         robot, rt.retarget_problem(robot, motions["mmm_wave_left01"]), args.tcp_weight, repeats)
     if args.plots:
-        result["plots"] = plot_figures(robot, motions, args.tcp_weight, sweep, args.plots)
+        result["plots"] = plot_figures(robot, motions, args.tcp_weight, args.tcp_tolerance, sweep, args.plots)
     result["settings"] = {
-        "tcp_weight": args.tcp_weight, "paper_tcp_weight": 1.0, "bounds": cfg.bounds,
+        "tcp_weight": args.tcp_weight, "tcp_tolerance_m": args.tcp_tolerance, "paper_tcp_weight": 1.0, "bounds": cfg.bounds,
         "candidates": cfg.candidates, "eps1": cfg.eps1, "eps2": cfg.eps2, "max_steps": cfg.max_steps,
         "unmeasured_weight": cfg.unmeasured_weight, "reach_tolerance_m": cfg.reach_tolerance,
         "joint_error_reference": "sigma-hat projected on the bounds (Eq. 2), measured arm joints",

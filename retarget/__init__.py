@@ -84,3 +84,14 @@ from ._solve import candidate_digits as candidate_digits
 from ._solve import candidate_scores as candidate_scores
 from ._solve import initial_estimate as initial_estimate
 from ._solve import solve_arm as solve_arm
+from ._interpolate import Trajectory as Trajectory
+from ._interpolate import hermite_resample as hermite_resample
+from ._interpolate import interpolate_trajectory as interpolate_trajectory
+from ._interpolate import velocity_limit as velocity_limit
+from ._stream import Packet as Packet
+from ._stream import StreamStats as StreamStats
+from ._stream import UdpReceiver as UdpReceiver
+from ._stream import UdpSender as UdpSender
+from ._stream import decode_packet as decode_packet
+from ._stream import encode_packet as encode_packet
+from ._stream import relay as relay

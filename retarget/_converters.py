@@ -508,7 +508,7 @@ def _marker_columns(names: Sequence[str], wanted: Sequence[str], src: str) -> li
 
 
 def _fit_residuals(x, args):
-    tree, frames, fidx, offsets, y, w, cidx, cy, cw, jidx, prior, rot_prior, rot0 = args
+    tree, frames, fidx, offsets, y, w, cidx, cy, cw, didx, daxis, dy, dw, jidx, prior, rot_prior, rot0 = args
     q = jnp.zeros(tree.num_joints, x.dtype).at[jidx].set(x[6:])
     poses = frame_poses(tree, q, frames)
     rot = axis_angle_to_matrix(x[3:6])
@@ -520,22 +520,28 @@ def _fit_residuals(x, args):
     cpos = jnp.sum(rot * poses[cidx, :3, 3][:, None, :], axis=-1) + x[:3]
     cseen = ~jnp.isnan(cy)
     r_c = (cpos - jnp.where(cseen, cy, 0.0)) * jnp.where(cseen, cw[:, None], 0.0)
-    return jnp.concatenate([r_m.reshape(-1), r_c.reshape(-1), prior * x[6:], rot_prior * (x[3:6] - rot0)])
+    # anatomical directions: a landmark pair along a known axis of its segment (fixes the twist)
+    dmod = jnp.sum(rot * jnp.sum(poses[didx, :3, :3] * daxis[:, None, :], axis=-1)[:, None, :], axis=-1)
+    dseen = ~jnp.isnan(dy)
+    r_d = (dmod - jnp.where(dseen, dy, 0.0)) * jnp.where(dseen, dw[:, None], 0.0)
+    return jnp.concatenate([r_m.reshape(-1), r_c.reshape(-1), r_d.reshape(-1), prior * x[6:],
+                            rot_prior * (x[3:6] - rot0)])  # fmt: skip
 
 
-def _fit_sequence(tree, frames, fidx, offsets, y, w, cidx, cy, cw, jidx, lower, upper, x0, prior,
-                  rot_prior):  # fmt: skip
+def _fit_sequence(tree, frames, fidx, offsets, y, w, cidx, cy, cw, didx, daxis, dy, dw, jidx, lower, upper,
+                  x0, prior, rot_prior):  # fmt: skip
     """Per-frame bounded LM fit, warm-started from the previous frame (lax.scan)."""
     rot0 = x0[3:6]
 
     def body(x, obs):
-        yy, cc = obs
-        args = (tree, frames, fidx, offsets, yy, w, cidx, cc, cw, jidx, prior, rot_prior, rot0)
+        yy, cc, dd = obs
+        args = (tree, frames, fidx, offsets, yy, w, cidx, cc, cw, didx, daxis, dd, dw, jidx, prior, rot_prior,
+                rot0)  # fmt: skip
         x, _ = bounded_least_squares(_fit_residuals, x, args, lower, upper, bounds="active_set",
                                      eps1=1e-16, eps2=1e-7, max_steps=40)  # fmt: skip
         return x, (x, _fit_residuals(x, args))
 
-    _, (xs, rs) = jax.lax.scan(body, x0, (y, cy))
+    _, (xs, rs) = jax.lax.scan(body, x0, (y, cy, dy))
     return xs, rs
 
 
@@ -619,13 +625,29 @@ def markers_to_mmm(
         wts = np.asarray(spec.get("weights", [1.0] * len(cols)) if isinstance(spec, Mapping) else [1.0] * len(cols))
         c_obs.append(np.einsum("k,tkj->tj", wts / wts.sum(), pos[:, cols]))
     shoulder = dict(d.get("shoulder", {}))
-    for side, marker in shoulder.items():
+    for side, spec in shoulder.items():
         if side not in _SIDES:
             raise ValueError(f"{src}: shoulder keys must be 'left' or 'right', got {side!r}")
+        marker, off = (spec, np.zeros(3)) if isinstance(spec, str) else (spec["marker"], np.asarray(spec.get("offset", [0, 0, 0]), float))
         c_frames.append(_MMM_ARM[side][0])
-        c_obs.append(pos[:, _marker_columns(names, [marker], f"{src}: shoulder")[0]])
+        # the landmark minus its offset from the joint centre (world axes, subject upright)
+        c_obs.append(pos[:, _marker_columns(names, [marker], f"{src}: shoulder")[0]] - off)
     n_centres = len(centres)
     c_obs = np.stack(c_obs, axis=1) if c_obs else np.zeros((n, 0, 3))
+    d_frames, d_axes, d_obs = [], [], []
+    for k, spec in enumerate(d.get("directions", [])):
+        where = f"{src}: directions[{k}]"
+        if not isinstance(spec, Mapping) or not {"frame", "from", "to", "axis"} <= set(spec):
+            raise ValueError(f"{where} needs 'frame', 'from', 'to' and 'axis'")
+        a_, b_ = _marker_columns(names, [spec["from"], spec["to"]], where)
+        v = pos[:, b_] - pos[:, a_]
+        d_obs.append(v / np.linalg.norm(v, axis=-1, keepdims=True))
+        ax = np.asarray(spec["axis"], dtype=np.float64)
+        if ax.shape != (3,) or np.linalg.norm(ax) == 0:
+            raise ValueError(f"{where}.axis must be a non-zero 3-vector")
+        d_axes.append(ax / np.linalg.norm(ax))
+        d_frames.append(spec["frame"])
+    d_obs = np.stack(d_obs, axis=1) if d_obs else np.zeros((n, 0, 3))
     if height is None:
         height = 1.75
         for side, (e, w) in (("right", ("REx_joint", "RWx_joint")), ("left", ("LEx_joint", "LWx_joint"))):
@@ -640,12 +662,17 @@ def markers_to_mmm(
     fit_joints = list(d["fit_joints"])
     for j in fit_joints:
         full.joint_index(j)
-    frames = tuple(sorted(set(markers.values()) | set(c_frames)))
+    frames = tuple(sorted(set(markers.values()) | set(c_frames) | set(d_frames)))
     for f in frames:
         full.frame_index(f)
     tree = reduced_tree(full, frames, fit_joints)
     fidx = jnp.asarray(np.array([frames.index(markers[m]) for m in m_names], dtype=np.int32))
     cidx = jnp.asarray(np.array([frames.index(c) for c in c_frames], dtype=np.int32))
+    didx = jnp.asarray(np.array([frames.index(f) for f in d_frames], dtype=np.int32))
+    daxis = jnp.asarray(np.array(d_axes).reshape(-1, 3), dtype)
+    dy = jnp.asarray(d_obs, dtype)
+    # a direction residual of 1 (unit vectors) weighs like 5 cm of marker error
+    dw = jnp.full(len(d_frames), 0.05, dtype)
     jidx = jnp.asarray(np.array([tree.joint_index(j) for j in fit_joints], dtype=np.int32))
     lo, hi = np.asarray(tree.lower)[np.asarray(jidx)], np.asarray(tree.upper)[np.asarray(jidx)]
     lower = jnp.asarray(np.concatenate([np.full(6, -np.inf), lo]), dtype)
@@ -664,7 +691,7 @@ def markers_to_mmm(
     cw1 = np.r_[np.ones(n_centres), np.full(len(c_frames) - n_centres, 0.5)]
     offsets = jnp.zeros((len(m_names), 3), dtype)
     xs, rs = _fit_sequence_jit(tree, frames, fidx, offsets, y, jnp.asarray(w_off, dtype), cidx, cy,
-                               jnp.asarray(cw1, dtype), jidx, lower, upper, jnp.asarray(x0, dtype),
+                               jnp.asarray(cw1, dtype), didx, daxis, dy, dw, jidx, lower, upper, jnp.asarray(x0, dtype),
                                jnp.asarray(1e-3, dtype), jnp.asarray(1.0, dtype))  # fmt: skip
     # then: calibrate the markers in their segments, refit with markers and centres
     w_on = jnp.ones(len(m_names), dtype)
@@ -672,7 +699,7 @@ def markers_to_mmm(
     for _ in range(int(rounds)):
         loc = np.asarray(_calibrate_jit(tree, frames, fidx, jidx, xs, y))
         offsets = jnp.asarray(np.nanmean(loc, axis=0), dtype)
-        xs, rs = _fit_sequence_jit(tree, frames, fidx, offsets, y, w_on, cidx, cy, cw2, jidx, lower,
+        xs, rs = _fit_sequence_jit(tree, frames, fidx, offsets, y, w_on, cidx, cy, cw2, didx, daxis, dy, dw, jidx, lower,
                                    upper, xs[0], jnp.asarray(1e-3, dtype), jnp.asarray(1e-3, dtype))  # fmt: skip
     xs = np.asarray(xs)
     rm = np.asarray(rs)[:, : 3 * len(m_names)].reshape(n, -1, 3)

@@ -27,7 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
-from kinematics import rotation_about_axis, safe_arccos, signed_angle
+from kinematics import rotation_about_axis, safe_arccos
 
 PERPENDICULAR_TOLERANCE = 1e-6
 """|cos| allowed between consecutive axes of a three-joint group (they must be perpendicular)."""
@@ -77,12 +77,62 @@ def _violation(angles: Array, lower: Array, upper: Array) -> Array:
     return jnp.sum(jnp.maximum(lower - angles, 0.0) + jnp.maximum(angles - upper, 0.0), axis=-1)
 
 
+def _rot(n: Array, t: Array) -> Array:
+    """Rodrigues rotation about the unit axis n (no normalisation: the axes are unit)."""
+    z = jnp.zeros((), n.dtype)
+    k = jnp.stack([jnp.stack([z, -n[2], n[1]]), jnp.stack([n[2], z, -n[0]]), jnp.stack([-n[1], n[0], z])])
+    return jnp.eye(3, dtype=n.dtype) + jnp.sin(t) * k + (1.0 - jnp.cos(t)) * (k @ k)
+
+
+def _signed(u: Array, v: Array, n: Array) -> Array:
+    """Signed angle turning u onto v about the unit axis n (components along n ignored)."""
+    y = jnp.dot(jnp.cross(u, v), n)
+    x = jnp.dot(u, v) - jnp.dot(u, n) * jnp.dot(v, n)
+    degenerate = (x == 0) & (y == 0)
+    return jnp.where(degenerate, 0.0, jnp.arctan2(y, jnp.where(degenerate, 1.0, x)))
+
+
 def _three_axis_branch(r: Array, n1: Array, n2: Array, n3: Array, t2: Array) -> Array:
-    u = rotation_about_axis(n2, t2) @ n3
-    t1 = signed_angle(u, r @ n3, n1)
-    rest = rotation_about_axis(n2, -t2) @ rotation_about_axis(n1, -t1) @ r  # = Rot(n3, t3)
-    t3 = signed_angle(n2, rest @ n2, n3)
+    u = _rot(n2, t2) @ n3
+    t1 = _signed(u, r @ n3, n1)
+    rest = _rot(n2, -t2) @ _rot(n1, -t1) @ r  # = Rot(n3, t3)
+    t3 = _signed(n2, rest @ n2, n3)
     return jnp.stack([t1, t2, t3])
+
+
+def _split3(r: Array, axes3: Array, lower: Array, upper: Array, keep: Array) -> Array:
+    """Both Davenport branches on three perpendicular-in-sequence axes, the better one returned.
+
+    ``keep`` (3,) marks the real joints: a two-joint group passes its virtual third axis with
+    ``keep[2] = 0`` and infinite limits, so that the virtual angle plays no part in the choice.
+    """
+    n1, n2, n3 = axes3[0], axes3[1], axes3[2]
+    a = jnp.dot(n1, n3)
+    b = jnp.dot(n1, jnp.cross(n2, n3))
+    phi = jnp.arctan2(b, a)
+    d = jnp.clip(n1 @ r @ n3, -1.0, 1.0)
+    acos = safe_arccos(d)
+    branches = jnp.stack(
+        [_three_axis_branch(r, n1, n2, n3, phi + acos), _three_axis_branch(r, n1, n2, n3, phi - acos)]
+    )
+    branches = _wrap_into(branches, lower, upper)
+    viol = _violation(branches, lower, upper)
+    size = jnp.sum(keep * branches * branches, axis=-1)
+    # prefer the feasible (least violating) branch, then the one nearer the reference pose
+    second = (viol[1] < viol[0] - 1e-12) | ((jnp.abs(viol[1] - viol[0]) <= 1e-12) & (size[1] < size[0]))
+    return jnp.where(second, branches[1], branches[0])
+
+
+def pad_group(axes: Float[ArrayLike, "N 3"], lower: Float[ArrayLike, " N"], upper: Float[ArrayLike, " N"]):
+    """(axes [3, 3], lower [3], upper [3], keep [3]) of a 2- or 3-joint group for :func:`_split3`."""
+    axes = jnp.asarray(axes)
+    axes = axes / jnp.linalg.norm(axes, axis=-1, keepdims=True)
+    lower, upper = jnp.asarray(lower, axes.dtype), jnp.asarray(upper, axes.dtype)
+    if axes.shape[0] == 3:
+        return axes, lower, upper, jnp.ones(3, axes.dtype)
+    inf = jnp.full((1,), jnp.inf, axes.dtype)
+    return (jnp.concatenate([axes, jnp.cross(axes[0], axes[1])[None]], 0), jnp.concatenate([lower, -inf]),
+            jnp.concatenate([upper, inf]), jnp.array([1.0, 1.0, 0.0], axes.dtype))  # fmt: skip
 
 
 def group_angles(
@@ -110,22 +160,8 @@ def group_angles(
     n = axes.shape[0]
     lower = jnp.full((n,), -jnp.inf, r.dtype) if lower is None else jnp.asarray(lower, r.dtype)
     upper = jnp.full((n,), jnp.inf, r.dtype) if upper is None else jnp.asarray(upper, r.dtype)
-    n1, n2 = axes[0], axes[1]
-    n3 = axes[2] if n == 3 else jnp.cross(n1, n2)
-    a = jnp.dot(n1, n3)
-    b = jnp.dot(n1, jnp.cross(n2, n3))
-    phi = jnp.arctan2(b, a)
-    d = jnp.clip(n1 @ r @ n3, -1.0, 1.0)
-    acos = safe_arccos(d)
-    branches = jnp.stack(
-        [_three_axis_branch(r, n1, n2, n3, phi + acos), _three_axis_branch(r, n1, n2, n3, phi - acos)]
-    )[:, :n]
-    branches = _wrap_into(branches, lower, upper)
-    viol = _violation(branches, lower, upper)
-    size = jnp.sum(branches * branches, axis=-1)
-    # prefer the feasible (least violating) branch, then the one nearer the reference pose
-    second = (viol[1] < viol[0] - 1e-12) | ((jnp.abs(viol[1] - viol[0]) <= 1e-12) & (size[1] < size[0]))
-    return jnp.where(second, branches[1], branches[0])
+    a3, lo3, hi3, keep = pad_group(axes, lower, upper)
+    return _split3(r, a3, lo3, hi3, keep)[:n]
 
 
 def group_rotation(angles: Float[ArrayLike, " N"], axes: Float[ArrayLike, "N 3"]) -> Float[Array, "3 3"]:

@@ -77,7 +77,7 @@ from kinematics import (
 )
 
 from ._chain import SerialChain
-from ._decompose import check_group_axes, group_angles
+from ._decompose import _split3, check_group_axes, pad_group
 
 _TOP_KEYS = {"name", "robot", "description", "model", "urdf", "mmm_to_robot_axes", "joints",
              "rotations", "fixed", "arms", "notes"}  # fmt: skip
@@ -392,6 +392,11 @@ def _arm_chain(tree: KinematicTree, q_ref: np.ndarray, entry: ArmEntry, axes: np
     stray = [entry.joints[k] for k, j in enumerate(idx) if j not in affecting]
     if stray:
         raise ValueError(f"{where}.joints: {stray} do not move the TCP frame {entry.tcp!r}")
+    along = [tree.joint_names[j] for j in tree.joints_affecting(tcp) if j in set(idx)]
+    if along != list(entry.joints):
+        raise ValueError(
+            f"{where}.joints must list the arm joints in kinematic order from the shoulder: {along}"
+        )
     lo, hi = np.asarray(tree.lower), np.asarray(tree.upper)
     others = {n: float(np.clip(q_ref[k], lo[k], hi[k])) for k, n in enumerate(tree.joint_names)
               if k not in idx}  # the arm base does not move with the arm's own joints
@@ -587,12 +592,17 @@ def map_configuration(
         at = {f: k for k, f in enumerate(frames)}
         a = robot.axes.astype(q_mmm.dtype)
         lower, upper = robot.tree.lower.astype(q.dtype), robot.tree.upper.astype(q.dtype)
+        rels, padded = [], []
         for idx, (p, c), axes, off in zip(robot.group_robot, robot.group_frames, robot.group_axes,
                                           robot.group_offset):  # fmt: skip
             rel = rot0[at[p]] @ rot[at[p]].T @ rot[at[c]] @ rot0[at[c]].T
+            rels.append(a @ rel @ a.T)
             ii = jnp.asarray(idx)
-            ang = group_angles(a @ rel @ a.T, axes, lower[ii] - off, upper[ii] - off)
-            q = q.at[ii].set(off + ang)
+            padded.append(pad_group(axes.astype(q.dtype), lower[ii] - off, upper[ii] - off))
+        stack = [jnp.stack(x) for x in zip(*padded)]
+        angles = jax.vmap(_split3)(jnp.stack(rels), *stack)  # all groups in one vectorised split
+        for g, (idx, off) in enumerate(zip(robot.group_robot, robot.group_offset)):
+            q = q.at[jnp.asarray(idx)].set(off + angles[g, : len(idx)])
     return q
 
 

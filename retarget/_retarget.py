@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 from typing import NamedTuple
 
 import equinox as eqx
@@ -42,7 +43,7 @@ from ._baselines import jacobian_transpose_arm, one_to_one_arm
 from ._joint_map import RobotModel, map_configuration, measured_joints, mmm_frames_needed
 from ._converters import reduced_tree
 from ._mmm_motion import MMMMotion, root_transforms, validate_mmm_motion
-from ._solve import ArmFrame, ArmKinematics, ArmSolution, SolverConfig, solve_arm, solve_arms
+from ._solve import ArmFrame, ArmKinematics, ArmSolution, SolverConfig, arm_tcp, escalate, solve_arm, solve_arms
 from ._solve import _pure_position as _pure_position_error
 
 METHODS = ("optimized", "one_to_one", "jacobian_transpose")
@@ -98,13 +99,22 @@ class RetargetResult(NamedTuple):
 # ----------------------------------------------------------------------------- problem
 
 
-def _human_arm_lengths(mmm_tree: KinematicTree, robot: RobotModel) -> np.ndarray:
-    """l_human per arm: |shoulder-elbow| + |elbow-wrist| + |wrist-TCP| of the MMM at zero."""
-    frames = tuple(sorted({f for arm in robot.arms for f in arm.mmm_frames[:4]}))
-    pos = np.asarray(frame_positions(mmm_tree, jnp.zeros(mmm_tree.num_joints, mmm_tree.origins.dtype), frames))
-    at = {f: pos[k] for k, f in enumerate(frames)}
-    return np.array([sum(float(np.linalg.norm(at[arm.mmm_frames[k + 1]] - at[arm.mmm_frames[k]]))
-                         for k in range(3)) for arm in robot.arms])  # fmt: skip
+def _zero_pose_frames(robot: RobotModel) -> tuple[str, ...]:
+    frames = set(mmm_frames_needed(robot))
+    for arm in robot.arms:
+        frames.update(arm.mmm_frames[:4])
+    return tuple(sorted(frames))
+
+
+def _mmm_zero(robot: RobotModel, mmm_tree: KinematicTree) -> tuple[Array, np.ndarray]:
+    """(zero poses of :func:`mmm_frames_needed`, l_human per arm), one forward kinematics."""
+    frames = _zero_pose_frames(robot)
+    poses = frame_poses(mmm_tree, jnp.zeros(mmm_tree.num_joints, mmm_tree.origins.dtype), frames)
+    at = {f: np.asarray(poses[k, :3, 3]) for k, f in enumerate(frames)}
+    lengths = np.array([sum(float(np.linalg.norm(at[arm.mmm_frames[k + 1]] - at[arm.mmm_frames[k]]))
+                            for k in range(3)) for arm in robot.arms])  # fmt: skip
+    needed = jnp.asarray([frames.index(f) for f in mmm_frames_needed(robot)])
+    return poses[needed], lengths
 
 
 def mmm_configurations(motion: MMMMotion, mmm_tree: KinematicTree) -> np.ndarray:
@@ -165,10 +175,6 @@ def mapping_tree(robot: RobotModel, height: float) -> KinematicTree:
     return reduced_tree(full, sorted(frames), full.joint_names)
 
 
-def _zero_poses(robot: RobotModel, mmm_tree: KinematicTree) -> Array:
-    return frame_poses(mmm_tree, jnp.zeros(mmm_tree.num_joints, mmm_tree.origins.dtype), mmm_frames_needed(robot))
-
-
 _frame_problems = eqx.filter_jit(jax.vmap(_frame_problem, in_axes=(None, None, None, None, 0, 0, 0)))
 
 
@@ -204,8 +210,8 @@ def retarget_problem(
     for a, arm in enumerate(robot.arms):
         if arm.target in m.tcp_targets:
             given[:, a] = m.tcp_targets[arm.target]
-    l_human = _human_arm_lengths(tree, robot)
-    ref, targets = _frame_problems(robot, tree, jnp.asarray(l_human, dtype), _zero_poses(robot, tree),
+    zero, l_human = _mmm_zero(robot, tree)
+    ref, targets = _frame_problems(robot, tree, jnp.asarray(l_human, dtype), zero,
                                    jnp.asarray(q_mmm, dtype),
                                    jnp.asarray(root, dtype), jnp.asarray(given, dtype))  # fmt: skip
     measured = measured_joints(robot, m.joint_names)
@@ -323,8 +329,28 @@ def retarget(
         return _assemble(robot, problem, sols, method)
     # batch: under vmap a cond runs both branches, so the reachability solve is run afterwards on
     # the frames that need it only
-    quick = dataclasses.replace(config, check_reachability=False)
+    quick = dataclasses.replace(config, check_reachability=False, tcp_tolerance=math.inf)
     sols = _solve_batch(method, quick, kins, idx, problem.weights, problem.reference, problem.targets)
+    if method == "optimized" and math.isfinite(config.tcp_tolerance) and config.max_escalations > 0:
+        q = np.asarray(sols.q).copy()
+        steps = np.asarray(sols.num_steps).copy()
+        tcp = np.asarray(sols.tcp).copy()
+        err = np.asarray(sols.tcp_error).copy()
+        for a, kin in enumerate(kins):
+            need = np.flatnonzero(err[:, a] > config.tcp_tolerance)
+            if len(need):
+                rows = np.concatenate([need, np.full(_bucket(len(need)) - len(need), need[-1])])
+                i = jnp.asarray(idx[a])
+                out = _escalate_batch(config, kin, problem.reference[rows][:, i],
+                                      problem.targets[rows, a], problem.weights[a], sols.q[rows, a],
+                                      sols.num_steps[rows, a])  # fmt: skip
+                k = len(need)
+                q[need, a] = np.asarray(out[0])[:k]
+                steps[need, a] = np.asarray(out[1])[:k]
+                tcp[need, a] = np.asarray(out[2])[:k]
+                err[need, a] = np.asarray(out[3])[:k]
+        sols = sols._replace(q=jnp.asarray(q), num_steps=jnp.asarray(steps), tcp=jnp.asarray(tcp),
+                             tcp_error=jnp.asarray(err), reachable=jnp.asarray(err <= config.reach_tolerance))  # fmt: skip
     if config.check_reachability:
         reach = np.asarray(sols.reachable).copy()
         for a, kin in enumerate(kins):
@@ -341,6 +367,17 @@ def retarget(
 def _bucket(n: int) -> int:
     """Padded batch size (powers of two from 8) so that compiled solves are reused."""
     return max(8, 1 << (int(n) - 1).bit_length())
+
+
+@eqx.filter_jit
+def _escalate_batch(config, kin, refs, targets, weights, qs, steps):
+    def one(ref, t, q, s):
+        frame = ArmFrame(ref, ref, t, weights)
+        q, s = escalate(config, kin, frame, q, s)
+        tcp = arm_tcp(kin, q)
+        return q, s, tcp, jnp.sqrt(jnp.sum((tcp - t) ** 2))
+
+    return jax.vmap(one)(refs, targets, qs, steps)
 
 
 @eqx.filter_jit
@@ -423,8 +460,8 @@ class OnlineRetargeter:
         self.measured = measured
         self._weights = jnp.asarray(np.stack([np.where(measured[list(a.joint_index)], 1.0, config.unmeasured_weight)
                                               for a in robot.arms]), dtype)  # fmt: skip
-        self._l_human = jnp.asarray(_human_arm_lengths(self.mmm_tree, robot), dtype)
-        self._zero = _zero_poses(robot, self.mmm_tree)
+        self._zero, l_human = _mmm_zero(robot, self.mmm_tree)
+        self._l_human = jnp.asarray(l_human, dtype)
         self._dtype = np.dtype(dtype)
         self.reset()
 

@@ -64,7 +64,7 @@ def residuals(
     p_ref: Float[ArrayLike, " 3"],
     arm_length: float | Float[ArrayLike, ""],
     weights: Float[ArrayLike, " n"] | None = None,
-    tcp_weight: float = 1.0,
+    tcp_weight: float | Float[ArrayLike, ""] = 1.0,
 ) -> Float[Array, " m"]:
     """Paper B, Eq. 7: the residual vector s (m = 3 + n) with |s|^2 = 2 - S (Eq. 8).
 
@@ -73,7 +73,7 @@ def residuals(
     sigma, sigma_ref = jnp.asarray(sigma), jnp.asarray(sigma_ref)
     n = sigma.shape[-1]
     w = jnp.ones_like(sigma) if weights is None else jnp.asarray(weights)
-    scale_p = math.sqrt(tcp_weight) / (math.sqrt(3.0) * 2.0 * jnp.asarray(arm_length))
+    scale_p = jnp.sqrt(jnp.asarray(tcp_weight, sigma.dtype)) / (math.sqrt(3.0) * 2.0 * jnp.asarray(arm_length))
     r_p = (jnp.asarray(p) - jnp.asarray(p_ref)) * scale_p
     r_q = jnp.sqrt(w) * (sigma - sigma_ref) / (math.sqrt(n) * math.pi)
     return jnp.concatenate([r_p, r_q], axis=-1)

@@ -25,7 +25,9 @@ robot joint space, :func:`retarget.map_configuration`) and the designated TCP ta
 
 Reachability is reported per frame and arm, never raised: a target counts as reachable when the
 optimised TCP is within ``reach_tolerance`` of it, or else when a bounded pure-position solve
-(the same LM with zero joint weights, started from the optimum) gets there.
+(the same LM with zero joint weights, started from the optimum and from the middle of the joint
+ranges) gets there. Being a local search, it can call a reachable target unreachable when both
+starts end in local minima.
 
 Everything here is written for one frame and one arm; :func:`solve_arms` vmaps over the arms
 (when their chains have the same structure), batch retargeting vmaps over frames and online
@@ -88,6 +90,12 @@ class SolverConfig(eqx.Module):
     ``reach_tolerance`` (otherwise such frames are reported unreachable)."""
     warm_start: bool = eqx.field(static=True, default=True)
     """Online: the previous frame's solution joins the candidates (scored by Eq. 6 too)."""
+    tcp_tolerance: float = eqx.field(static=True, default=math.inf)
+    """Goal-directed extension (off by default, paper B has none): when the optimum of Eq. 8
+    leaves the TCP farther than this from its target (m), the solve is repeated from it with the
+    TCP weight multiplied by ``tcp_escalation``, up to ``max_escalations`` times."""
+    tcp_escalation: float = eqx.field(static=True, default=4.0)
+    max_escalations: int = eqx.field(static=True, default=3)
 
     def __check_init__(self):
         if self.bounds not in BOUND_METHODS:
@@ -96,10 +104,15 @@ class SolverConfig(eqx.Module):
             raise ValueError(
                 f"SolverConfig.candidates must be one of {CANDIDATE_METHODS}, got {self.candidates!r}"
             )
-        for name in ("tcp_weight", "unmeasured_weight", "eps1", "eps2", "damping_tau", "reach_tolerance"):
+        for name in ("tcp_weight", "unmeasured_weight", "eps1", "eps2", "damping_tau", "reach_tolerance",
+                     "tcp_escalation"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"SolverConfig.{name} must be a finite number >= 0, got {v!r}")
+        if not (isinstance(self.tcp_tolerance, (int, float)) and self.tcp_tolerance > 0):
+            raise ValueError(f"SolverConfig.tcp_tolerance must be > 0 (inf: off), got {self.tcp_tolerance!r}")
+        if not (isinstance(self.max_escalations, int) and self.max_escalations >= 0):
+            raise ValueError(f"SolverConfig.max_escalations must be an int >= 0, got {self.max_escalations!r}")
         if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
             raise ValueError(f"SolverConfig.max_steps must be a positive int, got {self.max_steps!r}")
 
@@ -422,12 +435,19 @@ def initial_estimate(
 
 
 def _pure_position(kin: ArmKinematics, target: Array, start: Array, config: SolverConfig) -> Array:
+    """Smallest TCP distance a bounded pure-position LM reaches from ``start`` and from the middle
+    of the joint ranges (two starts: a single local solve can stop in a local minimum)."""
     zero = jnp.zeros_like(start)
-    args = (kin, start, target, zero, 1.0)
-    q, _ = bounded_least_squares(_arm_residuals, start, args, kin.lower, kin.upper,
-                                 bounds="active_set", eps1=config.eps1, eps2=config.eps2,
-                                 max_steps=config.max_steps, tau=config.damping_tau)  # fmt: skip
-    return jnp.sqrt(jnp.sum((arm_tcp(kin, q) - target) ** 2))
+    mid = jnp.where(jnp.isfinite(kin.lower) & jnp.isfinite(kin.upper), 0.5 * (kin.lower + kin.upper), 0.0)
+
+    def one(q0):
+        args = (kin, q0, target, zero, 1.0)
+        q, _ = bounded_least_squares(_arm_residuals, q0, args, kin.lower, kin.upper,
+                                     bounds="active_set", eps1=config.eps1, eps2=config.eps2,
+                                     max_steps=config.max_steps, tau=config.damping_tau)  # fmt: skip
+        return jnp.sqrt(jnp.sum((arm_tcp(kin, q) - target) ** 2))
+
+    return jnp.min(jax.vmap(one)(jnp.stack([start, mid])))
 
 
 def reachable(kin: ArmKinematics, target: Array, start: Array, error: Array, config: SolverConfig) -> Array:
@@ -455,14 +475,48 @@ def solve_arm(
     """
     extra = warm if (warm is not None and config.warm_start) else None
     init = initial_estimate(kin, frame, config.tcp_weight, config.candidates, extra)
+    q, steps = _lm(config, kin, frame, init, config.tcp_weight)
+    if math.isfinite(config.tcp_tolerance) and config.max_escalations > 0:
+        q, steps = escalate(config, kin, frame, q, steps)
+    return _solution(config, kin, frame, q, init, steps)
+
+
+def _lm(config: SolverConfig, kin: ArmKinematics, frame: ArmFrame, start: Array, tcp_weight) -> tuple[Array, Array]:
     ref = jnp.clip(frame.reference, kin.lower, kin.upper)
-    args = (kin, ref, frame.target, frame.weights, config.tcp_weight)
-    q, steps = bounded_least_squares(_arm_residuals, init, args, kin.lower, kin.upper,
-                                     bounds=config.bounds, eps1=config.eps1, eps2=config.eps2,
-                                     max_steps=config.max_steps, tau=config.damping_tau)  # fmt: skip
+    args = (kin, ref, frame.target, frame.weights, tcp_weight)
+    return bounded_least_squares(_arm_residuals, start, args, kin.lower, kin.upper,
+                                 bounds=config.bounds, eps1=config.eps1, eps2=config.eps2,
+                                 max_steps=config.max_steps, tau=config.damping_tau)  # fmt: skip
+
+
+def escalate(config: SolverConfig, kin: ArmKinematics, frame: ArmFrame, q: Array, steps: Array) -> tuple[Array, Array]:
+    """Re-solve with a raised TCP weight while the TCP misses by more than ``tcp_tolerance``
+    (the goal-directed extension of :class:`SolverConfig`; a ``while_loop``, usually 0 rounds)."""
+
+    def err(q):
+        return jnp.sqrt(jnp.sum((arm_tcp(kin, q) - frame.target) ** 2))
+
+    def cond(c):
+        q, _, k, w = c
+        return (k < config.max_escalations) & (err(q) > config.tcp_tolerance)
+
+    def body(c):
+        q, s, k, w = c
+        w = w * config.tcp_escalation
+        q, s2 = _lm(config, kin, frame, q, w)
+        return q, s + s2, k + 1, w
+
+    w0 = jnp.asarray(config.tcp_weight, q.dtype)
+    q, steps, _, _ = jax.lax.while_loop(cond, body, (q, steps, jnp.array(0), w0))
+    return q, steps
+
+
+def _solution(config: SolverConfig, kin: ArmKinematics, frame: ArmFrame, q: Array, init: Array,
+              steps: Array) -> ArmSolution:  # fmt: skip
+    ref = jnp.clip(frame.reference, kin.lower, kin.upper)
     tcp = arm_tcp(kin, q)
     err = jnp.sqrt(jnp.sum((tcp - frame.target) ** 2))
-    r = _arm_residuals(q, args)
+    r = _arm_residuals(q, (kin, ref, frame.target, frame.weights, config.tcp_weight))
     return ArmSolution(q=q, tcp=tcp, tcp_error=err, objective=jnp.sum(r * r), initial=init,
                        num_steps=steps, reachable=reachable(kin, frame.target, q, err, config))  # fmt: skip
 

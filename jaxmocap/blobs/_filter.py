@@ -10,33 +10,52 @@ calibrated rig). Per frame, for every blob (vmapped) and particle (vmapped):
 1. **Prediction**: ``X <- X + v_b dt + N(0, sigma_b^2 g^2)``, with ``v_b`` the blob's smoothed
    velocity and ``g = min(1 + growth * lost_b, g_max)`` widening the search while it is lost.
 2. **Likelihood**: in each camera ``c`` the particle projects to ``(u, v)`` with radius
-   ``r = f_x R_b / Z``. With integral images (O(1) per box) the skin fraction ``f_in`` of the
-   square of half-side ``k_in r`` and the fraction ``f_ring`` of the frame between it and the
-   square of half-side ``k_out r`` give the centre-surround score ``q_c = f_in - f_ring``: near 1
-   for an isolated blob of the right size and place, near 0 off the blob, and low inside a larger
-   skin region. ``log w = -s sum_c (1 - clip(q_c, 0, 1))^2 + sum_j log(1 - exp(-|X - X_j|^2 /
-   (2 sigma_bj^2)))``: the second term (exclusion, ``sigma_bj = e (R_b + R_j)``) keeps two blobs
-   from sitting in the same place, which holds left/right identity when hands cross or touch and
-   stops a hidden hand's filter from jumping onto the other hand or the face.
+   ``r = f_x R_b / Z``. With summed-area tables (:mod:`._boxes`, O(1) per box) the skin fraction
+   ``f_in`` of the square of half-side ``k_in r`` and the fraction ``f_ring`` of the frame
+   between it and the square of half-side ``k_out r`` give the centre-surround score
+   ``q_c = f_in - f_ring``: near 1 for an isolated blob of the right size and place, near 0 off
+   the blob, and low inside a larger skin region.
+   ``log w = -s sum_c (1 - clip(q_c, 0, 1))^2 + sum_j log(1 - exp(-|X - X_j|^2 / (2 sigma_bj^2)))
+   + [hands] sum_c log(1 - exp(-|x_c - x_head,c|^2 / (2 (e r_head,c)^2)))``: the second term
+   (3-D exclusion, ``sigma_bj = e (R_b + R_j)``) keeps two blobs from sitting in the same place,
+   which holds left/right identity when hands cross or touch and stops a hidden hand's filter
+   from jumping onto the other hand; the third pushes a hand's filter off the face in the images
+   (the face also fits a hand-sized box nearer the camera).
 3. **Estimate and resampling**: weighted mean, then systematic resampling.
-4. **Refinement**: in each image the estimate's projection is moved by ``mean_shift_iterations``
-   mean-shift steps to the centroid of the skin pixels inside a disc of radius ``k_w r`` that are
-   closer (in units of each blob's projected radius) to this blob than to any other, and the two
-   centroids are triangulated. The refined point replaces the estimate (and shifts the particle
-   cloud) when it lies within ``gate`` of it: sub-pixel centroids give the depth precision that
-   box likelihoods cannot (1 px of disparity is ~45 mm of depth at 1.5 m for a 90 mm baseline).
-5. **Measured flag**: ``confidence = min_c clip(q_c, 0, 1)`` at the output position; the blob is
-   measured if the frame is valid, the confidence is at least ``measured_threshold`` and its
-   squares lie inside both images. A hidden or out-of-view hand has no skin there (``q`` near 0),
-   a hand in front of the face is inside a larger skin region (``f_ring`` high, ``q`` low): both
-   are reported as not measured rather than as a confident wrong position.
-6. **Re-initialisation**: a blob lost for ``reacquire_after`` frames is re-seeded at a stereo skin
-   blob candidate (:mod:`._detect`) of the right metric size, away from the other tracked blobs,
-   hands on their own side of the head and within reach of it.
+4. **Ambiguity**: a hand whose projected disc overlaps another blob's in either image
+   (centre distance below ``overlap (r_b + r_j)``; for the head, distance to the segment from
+   its centre down ``neck r_head``, the neck being skin too) cannot be located with skin colour:
+   it is *ambiguous*, not measured, and keeps the filter's estimate (which stays on the merged
+   skin region and picks the hand up when it leaves it) for up to ``max_coast`` frames. The head
+   under a hand is still tracked but not reported as measured.
+5. **Refinement**: in each image the estimate's projection is moved by ``mean_shift_iterations``
+   mean-shift steps to the centroid of the skin pixels inside a disc of radius ``k_w r`` (for the
+   head cut ``head_cut r`` below its centre, above the neck) that are closer, in units of each
+   blob's projected radius, to this blob than to any other unambiguous blob; the two centroids
+   are triangulated and replace the estimate (the cloud moves with them) unless farther than
+   ``gate``. Sub-pixel centroids give the depth precision that box likelihoods cannot (1 px of
+   disparity is ~45 mm of depth at 1.5 m with a 90 mm baseline).
+6. **Measured flag**: at the refined point ``confidence = min_c clip(q_c, 0, 1)``; the blob is
+   measured if the frame is valid, the blob active and unambiguous, the confidence at least
+   ``measured_threshold`` (``entry_threshold`` for a blob that was not measured in the previous
+   frame: a lost hand's search must not settle on a patch of skin-coloured background), the
+   surround's skin fraction at most ``max_surround`` in both images (a hand against
+   skin-coloured background cannot be placed in depth), its inner squares inside both images,
+   and, for the head, its jump from the prediction below ``head_gate``. A hidden or out-of-view
+   hand has no skin there (``q`` near 0): it is reported as not measured, its filter coasts on
+   the prediction with a spreading, unweighted cloud.
+7. **Re-initialisation**: a blob lost for ``reacquire_after`` frames is re-seeded at a stereo skin
+   blob candidate (:mod:`._detect`) of the right metric size, away from the other tracked blobs
+   and (hands) within ``reach`` of the head: the nearest to where it was last, a candidate on the
+   other hand's side of the head counting ``side_penalty`` farther (arms may be crossed).
 
-Initialisation (:func:`init`) uses the same candidates: the head is the largest head-sized blob,
-the hands the two largest hand-sized blobs within reach of it, the person's left hand being the
-one on the camera's right (+x) when the person faces the camera.
+Initialisation (:func:`init`) uses the same candidates: every head-sized candidate is scored with
+the two best hand-sized candidates within reach of it (a head comes with hands, a skin-coloured
+patch on the wall seldom does); the person's left hand is the one on the camera's right (+x):
+the person is assumed to face the camera in the first frame.
+
+Positions reported while a blob is not measured are predictions and must not be used as
+measurements (the arm tracker drops its distance cue for them).
 """
 
 from typing import NamedTuple
@@ -91,6 +110,9 @@ class BlobParams(eqx.Module):
     """``e``: exclusion scale, ``sigma_bj = e (R_b + R_j)``."""
     window_scale: Float[Array, ""]
     """``k_w``: mean-shift window radius over the projected radius."""
+    head_gate: Float[Array, ""]
+    """Largest jump (m) of the head's refined centre from its prediction that is accepted as
+    a measurement (times ``1 + 0.1 lost``)."""
     head_cut: Float[Array, ""]
     """The head's mean-shift window ends this many projected radii below its centre."""
     gate: Float[Array, ""]
@@ -110,6 +132,8 @@ class BlobParams(eqx.Module):
     coast_decay: Float[Array, ""]
     """Velocity factor per frame while a hand is ambiguous (crossing hands, a hand over the
     face)."""
+    neck: Float[Array, ""]
+    """Length of the neck below the head's centre in head radii (for the overlap test)."""
     overlap: Float[Array, ""]
     """A hand is ambiguous when its projected disc and another blob's are closer than
     ``overlap * (r_b + r_j)`` in either image."""
@@ -158,6 +182,7 @@ class BlobParams(eqx.Module):
         exclusion: float = 0.6,
         window_scale: float = 1.5,
         head_cut: float = 1.0,
+        head_gate: float = 0.04,
         gate: float = 0.25,
         measured_threshold: float = 0.5,
         entry_threshold: float = 0.7,
@@ -166,6 +191,7 @@ class BlobParams(eqx.Module):
         velocity_decay: float = 0.7,
         coast_decay: float = 0.8,
         overlap: float = 0.8,
+        neck: float = 1.5,
         fps: float = 30.0,
         depth_range: tuple[float, float] = (0.4, 6.0),
         reach: float = 1.1,
@@ -202,7 +228,7 @@ class BlobParams(eqx.Module):
             "exclusion": exclusion, "window_scale": window_scale, "gate": gate, "fps": fps,
             "head_cut": head_cut,
             "reach": reach, "size_tolerance": size_tolerance, "init_spread": init_spread,
-            "side_penalty": side_penalty,
+            "side_penalty": side_penalty, "neck": neck, "head_gate": head_gate,
         }  # fmt: skip
         for name, value in positive.items():
             if not isinstance(value, jax.core.Tracer):
@@ -255,6 +281,7 @@ class BlobParams(eqx.Module):
         self.exclusion = _scalar(exclusion, dtype)
         self.window_scale = _scalar(window_scale, dtype)
         self.head_cut = _scalar(head_cut, dtype)
+        self.head_gate = _scalar(head_gate, dtype)
         self.gate = _scalar(gate, dtype)
         self.measured_threshold = _scalar(measured_threshold, dtype)
         self.entry_threshold = _scalar(entry_threshold, dtype)
@@ -263,6 +290,7 @@ class BlobParams(eqx.Module):
         self.velocity_decay = _scalar(velocity_decay, dtype)
         self.coast_decay = _scalar(coast_decay, dtype)
         self.overlap = _scalar(overlap, dtype)
+        self.neck = _scalar(neck, dtype)
         self.dt = _scalar(1.0 / fps, dtype) if not isinstance(fps, jax.core.Tracer) else 1.0 / fps
         self.depth_range = jnp.asarray(z, dtype=dtype)
         self.reach = _scalar(reach, dtype)
@@ -713,6 +741,14 @@ def step(
     )  # (3, 2, 2)
     est_r = jax.vmap(_projected_radius, in_axes=(None, 0, 0))(params, est, params.radius)
     gap = jnp.sqrt(jnp.sum((est_pix[:, None] - est_pix[None, :]) ** 2, axis=-1))  # (3, 3, 2)
+    # the head's skin continues downwards into the neck: for a hand, the distance to the head
+    # is measured to the segment from the head's centre down ``neck * r_head`` (image v axis)
+    down = jnp.clip(est_pix[:, :, 1] - est_pix[HEAD, :, 1], 0.0, params.neck * est_r[HEAD])
+    neck_gap = jnp.sqrt(
+        (est_pix[:, :, 0] - est_pix[HEAD, :, 0]) ** 2
+        + (est_pix[:, :, 1] - est_pix[HEAD, :, 1] - down) ** 2
+    )  # (3, 2): each blob against the head's face-and-neck segment
+    gap = gap.at[:, HEAD].set(neck_gap).at[HEAD, :].set(neck_gap)
     touching = gap < params.overlap * (est_r[:, None] + est_r[None, :])
     pair = active[:, None] & active[None, :] & ~jnp.eye(NUM_BLOBS, dtype=bool)
     overlapped = jnp.any(jnp.any(touching, axis=-1) & pair, axis=-1)
@@ -744,6 +780,11 @@ def step(
         & (clutter <= params.max_surround)
         & jnp.all(inside, axis=-1)
     )
+    # the head moves slowly: a sudden jump of its refined centre is a hand (lost, or not yet
+    # found) in front of the face pulling the centroid, not head motion
+    jump = jnp.sqrt(jnp.sum((refined - predicted) ** 2, axis=-1))
+    head_ok = jump < params.head_gate * (1.0 + 0.1 * state.lost.astype(jump.dtype))
+    measured = measured & ((blob_ids != HEAD) | head_ok)
     reported = measured & ~covered
     # measured: the refined point, the cloud moved with it. Ambiguous: the filter's own estimate,
     # which stays on the merged skin region and picks the hand up when it leaves it. Otherwise

@@ -1,0 +1,91 @@
+"""Hand/head tracking on rendered stereo sequences (jaxmocap.scene) against their ground truth.
+
+The generator's body is not the tracker's model (``mismatch="mild"``: ellipsoid head with hair and
+a neck, elongated hands with a palm root, loose sleeves) in a cluttered room; the ground truth is
+its own joint centres in the left camera frame and ``hand_visible``. Checked: accuracy of the
+measured head and hand centres, left/right identity through a motion in which the arms cross,
+and that a hand that is hidden or leaves the view is reported as not measured within 2 frames
+(and never as measured while hidden).
+"""
+
+import jax
+import numpy as np
+import pytest
+
+from jaxmocap import blobs as jb, cameras as jc, images as ji
+
+
+scene = pytest.importorskip("jaxmocap.scene")
+
+_features = jax.jit(jax.vmap(ji.process_stereo, in_axes=(None, 0, 0)))
+_track = jax.jit(lambda p, f, k: jb.track_blobs(p, f, key=k))
+
+
+def calibrated_rig(rig):
+    """The rig as a calibration file gives it: left camera at the identity (GT frame)."""
+    R, T = jc.stereo_extrinsics(rig)
+    l, r = rig.left, rig.right
+    return jc.StereoRig.from_extrinsics(
+        l.K, l.distortion, r.K, r.distortion, R, T, width=l.width, height=l.height
+    )
+
+
+def run(motion, seed, frames):
+    sc = scene.make_scene(motion, scene.SceneConfig(mismatch="mild", seed=seed), num_frames=frames)
+    pairs = [sc.frame(k) for k in range(sc.num_frames)]
+    pipe = ji.ImagePipeline.from_shirt_colour(
+        sc.colours["shirt"], skin=ji.skin_model_from_rgb(sc.colours["skin"])
+    )
+    feats = _features(pipe, np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs]))
+    params = jb.BlobParams(calibrated_rig(sc.rig))
+    _, info = _track(params, feats, jax.random.key(seed))
+    gt = sc.ground_truth()
+    truth = gt.joints_left_cam[:, [0, 3, 6]]
+    return info, truth, gt.hand_visible
+
+
+def _hidden_onsets(visible):
+    return [t for t in range(1, len(visible)) if visible[t - 1] and not visible[t]]
+
+
+def test_accuracy_on_a_rendered_sequence():
+    info, truth, visible = run("builtin:circle", 2, 90)
+    pos, meas = np.asarray(info.position), np.asarray(info.measured)
+    err = np.linalg.norm(pos - truth, axis=-1) * 1000
+    head = err[meas[:, 0], 0]
+    hands = err[:, 1:][meas[:, 1:] & visible]
+    assert meas[:, 0].mean() > 0.9 and head.mean() < 15.0, head
+    assert (meas[:, 1:] & visible).sum() > 0.9 * visible.sum()
+    assert hands.mean() < 20.0 and np.percentile(hands, 95) < 40.0, hands
+    assert not np.any(meas[:, 1:] & ~visible)
+
+
+def test_identity_survives_crossing_arms_and_hidden_hand_is_flagged():
+    info, truth, visible = run("builtin:cross_arms", 5, 90)
+    pos, meas = np.asarray(info.position), np.asarray(info.measured)
+    crossed = truth[:, 1, 0] < truth[:, 2, 0]  # the left hand is right of the right hand
+    assert crossed.sum() >= 10
+    own = np.linalg.norm(pos[:, 1:] - truth[:, 1:], axis=-1)
+    other = np.linalg.norm(pos[:, 1:] - truth[:, [2, 1]], axis=-1)
+    measured_visible = meas[:, 1:] & visible
+    assert not np.any(measured_visible & (other < own)), "a hand was reported as the other one"
+    assert np.any(meas[crossed, 1:]), "some crossed frames are measured"
+    assert np.all(own[measured_visible] < 0.05)
+    # the left hand goes behind the right forearm: not measured within 2 frames, and never
+    # measured while hidden
+    onsets = [(h, t) for h in range(2) for t in _hidden_onsets(visible[:, h])]
+    assert onsets
+    for h, t0 in onsets:
+        assert not np.any(meas[t0 + 2 : t0 + 8, h + 1] & ~visible[t0 + 2 : t0 + 8, h]), (h, t0)
+    assert not np.any(meas[:, 1:] & ~visible)
+
+
+def test_hands_leaving_the_view_are_flagged():
+    info, truth, visible = run("builtin:raise_both_arms", 2, 90)
+    meas = np.asarray(info.measured)
+    onsets = [(h, t) for h in range(2) for t in _hidden_onsets(visible[:, h])]
+    assert len(onsets) >= 2
+    for h, t0 in onsets:
+        assert not np.any(meas[t0 + 2 :, h + 1] & ~visible[t0 + 2 :, h]), (h, t0)
+    err = np.linalg.norm(np.asarray(info.position) - truth, axis=-1)[:, 1:]
+    assert np.all(err[meas[:, 1:]] < 0.1) and np.mean(err[meas[:, 1:]]) < 0.02

@@ -1,0 +1,193 @@
+"""Paper B, Sec. V: candidates (Eqs. 2-6), bounded LM (Eqs. 7-12), termination and reachability.
+
+Independent references: a brute-force NumPy evaluation of Eq. 6 over every candidate built with
+itertools (TCPs from kinematics' tree FK); finite-difference gradients of Eq. 8 through the tree FK
+for the optimality (KKT) check; the closed-form bound-constrained minimum of a separable problem.
+"""
+
+import dataclasses
+import functools
+import itertools
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from kinematics import frame_positions
+from retarget import (
+    ArmFrame,
+    SolverConfig,
+    arm_kinematics,
+    bounded_least_squares,
+    initial_estimate,
+    robot_model,
+    solve_arm,
+)
+
+
+@functools.cache
+def armar():
+    robot = robot_model("armar3b")
+    return robot, arm_kinematics(robot)
+
+
+def _tree_tcp(arm, q):
+    return np.asarray(frame_positions(arm.chain, jnp.asarray(q), ("tcp",)))[..., 0, :]
+
+
+def _eq1(q, ref, p, target, l_arm, w, lam):
+    n = len(q)
+    return 2 - np.sum(w * (ref - q) ** 2) / (n * math.pi**2) - lam * np.sum((target - p) ** 2) / (3 * (2 * l_arm) ** 2)
+
+
+def _frame(robot, a, rng, spread=0.4, outside=False):
+    arm = robot.arms[a]
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    ref = rng.uniform(lo + 0.2, hi - 0.2)
+    if outside:
+        ref[1] = hi[1] + 0.3  # one joint beyond its bound: fixed at it (Eq. 2, 4)
+    prev = ref - rng.uniform(-0.1, 0.1, size=ref.shape)
+    target = _tree_tcp(arm, np.clip(ref + rng.uniform(-spread, spread, size=ref.shape), lo, hi))
+    return ArmFrame(jnp.asarray(ref), jnp.asarray(prev), jnp.asarray(target), jnp.ones(len(ref)))
+
+
+@pytest.mark.parametrize("outside", [False, True])
+def test_candidate_init_is_the_brute_force_argmax(outside):
+    robot, kins = armar()
+    rng = np.random.default_rng(3 + outside)
+    arm, kin = robot.arms[0], kins[0]
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    for _ in range(2):
+        fr = _frame(robot, 0, rng, outside=outside)
+        ref, prev = np.asarray(fr.reference), np.asarray(fr.previous)
+        # Eqs. 2-5 written out
+        sig = np.clip(ref, lo, hi)
+        alpha = (ref >= lo) & (ref <= hi)
+        delta = sig - np.clip(prev, lo, hi)
+        cands = np.array([np.clip(sig + alpha * np.array(b) * delta, lo, hi)
+                          for b in itertools.product((-1, 0, 1), repeat=7)])  # fmt: skip
+        p = _tree_tcp(arm, cands)
+        score = np.array([_eq1(c, sig, pc, np.asarray(fr.target), float(kin.length), np.ones(7), 1.0)
+                          - np.linalg.norm(sig - c) for c, pc in zip(cands, p)])  # fmt: skip
+        best = cands[np.argmax(score)]
+        for method in ("factored", "vmap"):
+            got = np.asarray(jax.jit(lambda k, f, m=method: initial_estimate(k, f, 1.0, m))(kin, fr))
+            np.testing.assert_allclose(got, best, atol=1e-12)
+        if outside:
+            assert got[1] == hi[1]  # the joint beyond its bound stays fixed at it
+
+
+@functools.cache
+def _solver(bounds):
+    cfg = SolverConfig(bounds=bounds, check_reachability=False)
+    return cfg, eqx.filter_jit(jax.vmap(lambda k, f: solve_arm(cfg, k, f), in_axes=(None, 0)))
+
+
+def _stack(frames):
+    return jax.tree.map(lambda *x: jnp.stack(x), *frames)
+
+
+def _fd_gradient(arm, kin, fr, q, h=1e-6):
+    ref = np.clip(np.asarray(fr.reference), np.asarray(kin.lower), np.asarray(kin.upper))
+
+    def s_prime(x):
+        return 2 - _eq1(x, ref, _tree_tcp(arm, x), np.asarray(fr.target), float(kin.length), np.asarray(fr.weights), 1.0)
+
+    g = np.zeros_like(q)
+    for i in range(len(q)):
+        e = np.zeros_like(q)
+        e[i] = h
+        g[i] = (s_prime(q + e) - s_prime(q - e)) / (2 * h)
+    return g
+
+
+def _kkt_frames():
+    robot, kins = armar()
+    rng = np.random.default_rng(7)
+    return [_frame(robot, 1, rng, spread=0.8, outside=k % 2 == 1) for k in range(6)]
+
+
+@pytest.mark.parametrize("bounds", ["active_set", "sin"])
+def test_lm_within_bounds_and_kkt(bounds):
+    """The result satisfies the bounds and the projected gradient of Eq. 8 vanishes (KKT)."""
+    robot, kins = armar()
+    arm, kin = robot.arms[1], kins[1]
+    frames = _kkt_frames()
+    cfg, solve = _solver(bounds)
+    sol = solve(kin, _stack(frames))
+    q = np.asarray(sol.q)
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    assert np.all(q >= lo - 1e-12) and np.all(q <= hi + 1e-12)
+    tol = {"active_set": 1e-6, "sin": 1e-4}[bounds]
+    for k, fr in enumerate(frames):
+        g = _fd_gradient(arm, kin, fr, q[k])
+        projected = q[k] - np.clip(q[k] - g, lo, hi)
+        assert np.linalg.norm(projected) < tol, (bounds, k, projected)
+    assert np.all(np.asarray(sol.num_steps) <= cfg.max_steps)
+
+
+def test_paper_projection_is_feasible_but_can_stall():
+    """Paper B's projection after each step keeps the bounds, but a step computed with the pinned
+    joints free and then clipped can stall short of the optimum; the active-set variant (the
+    default) reaches an objective at least as low on every frame."""
+    robot, kins = armar()
+    kin = kins[1]
+    frames = _stack(_kkt_frames())
+    _, proj = _solver("project")
+    _, act = _solver("active_set")
+    sp, sa = proj(kin, frames), act(kin, frames)
+    lo, hi = np.asarray(kin.lower), np.asarray(kin.upper)
+    assert np.all(np.asarray(sp.q) >= lo - 1e-12) and np.all(np.asarray(sp.q) <= hi + 1e-12)
+    assert np.all(np.asarray(sa.objective) <= np.asarray(sp.objective) + 1e-12)
+
+
+def test_zero_joint_weight_meets_reachable_target():
+    robot, kins = armar()
+    rng = np.random.default_rng(11)
+    arm, kin = robot.arms[0], kins[0]
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    frames = []
+    for _ in range(4):
+        qt = rng.uniform(lo, hi)
+        target = _tree_tcp(arm, qt)
+        ref = np.clip(qt + rng.uniform(-0.3, 0.3, 7), lo, hi)  # the human posture near a solution
+        frames.append(ArmFrame(jnp.asarray(ref), jnp.asarray(ref), jnp.asarray(target), jnp.zeros(7)))
+    _, solve = _solver("active_set")
+    sol = solve(kin, _stack(frames))
+    err = np.linalg.norm(_tree_tcp(arm, np.asarray(sol.q)) - np.stack([f.target for f in frames]), axis=-1)
+    assert np.all(err < 1e-6), err
+
+
+def test_unreachable_target_is_reported_not_raised():
+    robot, kins = armar()
+    kin = kins[0]
+    ref = jnp.asarray(np.asarray(robot.arms[0].reference))
+    far = ArmFrame(ref, ref, jnp.array([0.0, 0.0, -2.0]), jnp.ones(7))  # 2 m away: out of reach
+    near = ArmFrame(ref, ref, jnp.asarray(_tree_tcp(robot.arms[0], np.clip(ref, kin.lower, kin.upper))), jnp.ones(7))
+    cfg = SolverConfig()
+    f = eqx.filter_jit(lambda k, fr: solve_arm(cfg, k, fr))
+    s_far, s_near = f(kin, far), f(kin, near)
+    assert not bool(s_far.reachable) and float(s_far.tcp_error) > 1.0
+    assert bool(s_near.reachable)
+
+
+def test_bounded_least_squares_separable_closed_form():
+    """min sum (y_i - c_i)^2 on a box is clip(c); every bound method gets it."""
+    c = jnp.array([-2.0, 0.3, 5.0, 0.9])
+    lo, hi = jnp.array([-1.0, -1.0, -1.0, -1.0]), jnp.array([1.0, 1.0, 1.0, 1.0])
+    for b in ("project", "active_set", "sin"):
+        y, steps = bounded_least_squares(lambda y, a: y - a, jnp.zeros(4), c, lo, hi, bounds=b, max_steps=200)
+        np.testing.assert_allclose(np.asarray(y), np.clip(np.asarray(c), -1, 1), atol=1e-5 if b == "sin" else 1e-9)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="bounds"):
+        SolverConfig(bounds="clip")
+    with pytest.raises(ValueError, match="candidates"):
+        SolverConfig(candidates="all")
+    with pytest.raises(ValueError, match="tcp_weight"):
+        SolverConfig(tcp_weight=-1.0)
+    assert dataclasses.replace(SolverConfig(), tcp_weight=3.0).tcp_weight == 3.0
