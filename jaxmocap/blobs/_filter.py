@@ -67,6 +67,7 @@ import numpy as np
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 
+from .._resampling import systematic_resample
 from ..cameras import StereoRig, project, triangulate
 from ..images import ImageFeatures
 from ._boxes import box_count, cell_integral
@@ -414,26 +415,6 @@ def _log_likelihood(params, tables, b, X, others, active):
         + _exclusion(params, b, X, others, active)
         + _face_exclusion(params, b, pix, others, active)
     )
-
-
-def systematic_resample(key: PRNGKeyArray, log_weights: Float[Array, " P"], num: int) -> Array:
-    """Indices drawn by systematic resampling (one uniform offset, ``num`` evenly spaced points
-    through the cumulative weights; Kitagawa 1996).
-
-    Args:
-        key: PRNG key.
-        log_weights: unnormalised log weights (``-inf`` allowed, not all).
-        num: number of indices (static).
-
-    Returns:
-        ``int32`` indices into the particles.
-    """
-    lw = log_weights - jnp.max(log_weights)
-    w = jnp.exp(lw)
-    cdf = jnp.cumsum(w) / jnp.sum(w)
-    u = (jax.random.uniform(key, (), dtype=cdf.dtype) + jnp.arange(num, dtype=cdf.dtype)) / num
-    idx = jnp.searchsorted(cdf, u, side="left")
-    return jnp.clip(idx, 0, log_weights.shape[0] - 1).astype(jnp.int32)
 
 
 # ----------------------------------------------------------------------------- refinement

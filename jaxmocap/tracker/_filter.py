@@ -23,6 +23,7 @@ from jaxtyping import Array, Bool, Float, PRNGKeyArray
 
 import kinematics as kin
 
+from .._resampling import systematic_resample
 from ..cameras import StereoRig, camera_center
 from ._config import TrackerConfig
 from ._likelihood import edge_error, fuse
@@ -85,15 +86,6 @@ def arm_params(dims: kin.HumanBodyDimensions, config: TrackerConfig) -> ArmParam
         offset_max=jnp.stack([dims.left_offset_max, dims.right_offset_max]),
         alpha_range=jnp.array([config.alpha_left, config.alpha_right], dtype=dims.a.dtype),
     )
-
-
-def systematic_resample(key: PRNGKeyArray, log_weights: Float[Array, " P"], num: int) -> Array:
-    """Systematic resampling: indices of ``num`` draws, one uniform offset for all."""
-    w = jax.nn.softmax(log_weights)
-    cdf = jnp.cumsum(w)
-    cdf = cdf / cdf[-1]
-    u = (jr.uniform(key, (), dtype=w.dtype) + jnp.arange(num, dtype=w.dtype)) / num
-    return jnp.clip(jnp.searchsorted(cdf, u, side="left"), 0, log_weights.shape[0] - 1)
 
 
 def _shoulder(p: ArmParams, obs: ArmObservation, offset: Array) -> Array:
