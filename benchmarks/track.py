@@ -69,14 +69,22 @@ def _render(tmp: pathlib.Path, motion: str, frames: int, seed: int):
     return rec, lefts, rights, {"shirt_rgb": colours["shirt"], "skin_rgb": colours["skin"]}
 
 
+_COMPILED: dict = {}
+
+
 def _run(model, lefts, rights, key):
     """Whole sequence as one scan: returns (frames, compile_s, run_s)."""
     k0, k1 = jr.split(key)
     state = _capture_init_jit(model, jnp.asarray(lefts[0]), jnp.asarray(rights[0]), key=k0)
-    fn = jax.jit(capture_sequence)
-    t0 = time.perf_counter()
-    compiled = fn.lower(model, state, jnp.asarray(lefts), jnp.asarray(rights), key=k1).compile()
-    compile_s = time.perf_counter() - t0
+    # one compilation per (static configuration, shapes): the model's treedef holds the config
+    cache_key = (jax.tree_util.tree_structure(model), lefts.shape, rights.shape)
+    compile_s = 0.0
+    if cache_key not in _COMPILED:
+        t0 = time.perf_counter()
+        lowered = jax.jit(capture_sequence).lower(model, state, jnp.asarray(lefts), jnp.asarray(rights), key=k1)
+        _COMPILED[cache_key] = lowered.compile()
+        compile_s = time.perf_counter() - t0
+    compiled = _COMPILED[cache_key]
     t0 = time.perf_counter()
     _, out = compiled(model, state, jnp.asarray(lefts), jnp.asarray(rights), key=k1)
     jax.block_until_ready(out)
@@ -135,7 +143,8 @@ def main(argv=None):
                                ("init", "init_frames"), ("fail", "fail_frac"), ("p95", "elbow_err_mm_p95")):  # fmt: skip
                     per_ablation[name][k].append(m[key])
                 if name == "full":
-                    compile_times.append(cs)
+                    if cs > 0:
+                        compile_times.append(cs)
                     run_rates.append(len(lefts) / rs)
                     if seed == 0:
                         curves[motion] = (out, el)

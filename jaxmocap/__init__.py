@@ -14,6 +14,7 @@ from ._capture import (
     CaptureState as CaptureState,
     TrackResult as TrackResult,
     capture_init as capture_init,
+    capture_observations as capture_observations,
     capture_sequence as capture_sequence,
     capture_step as capture_step,
     track as track,

@@ -161,6 +161,27 @@ def capture_sequence(model: CaptureModel, state: CaptureState, lefts: UInt8[Arra
     return jax.lax.scan(body, state, (lefts, rights, keys))
 
 
+def capture_observations(model: CaptureModel, state: blob_tracking.BlobState, lefts: UInt8[Array, "T H W 3"],
+                         rights: UInt8[Array, "T H W 3"], *, key: PRNGKeyArray) -> FrameObservation:  # fmt: skip
+    """What the arm tracker sees of a sequence: gradient maps and blob measurements per frame.
+
+    They do not depend on the arm filter's parameters, so studies of those parameters (e.g.
+    :func:`jaxmocap.tracker.tracking_loss`) compute them once. ``state`` is the blob tracker's
+    state (``capture_init(...).blobs``).
+    """
+    keys = jr.split(key, lefts.shape[0])
+
+    def body(bst, xs):
+        l_img, r_img, k = xs
+        feats = _features(model, l_img, r_img)
+        bst, binfo = blob_tracking.step(model.blobs, bst, feats, key=jr.split(k)[0])
+        obs = FrameObservation(gradients=feats.gradient, head=binfo.position[0], hands=binfo.position[1:],
+                               hands_measured=binfo.measured[1:], base_rotation=jnp.eye(3, dtype=jnp.float32))  # fmt: skip
+        return bst, obs
+
+    return jax.lax.scan(body, state, (lefts, rights, keys))[1]
+
+
 _capture_sequence_jit = jax.jit(capture_sequence)
 _capture_init_jit = jax.jit(capture_init)
 

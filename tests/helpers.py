@@ -60,3 +60,41 @@ def finite_difference_jacobian(f, x, h=1e-6):
         e.flat[i] = h
         cols.append((np.asarray(f(x + e)) - np.asarray(f(x - e))).ravel() / (2 * h))
     return np.stack(cols, axis=-1)
+
+
+# ----------------------------------------------------------------------------- arm tracker
+
+
+def tracker_test_pose(head=(0.0, -0.35, 2.0)):
+    """A fixed upper-body pose with both arms bent, in front of the ARMAR head rig."""
+    import jax.numpy as jnp
+
+    import kinematics as kin
+
+    la = np.array([0.5, 0.1, -0.6, -1.2])
+    ra = np.array([0.4, 0.2, 0.5, -0.8])
+    return kin.UpperBodyPose(jnp.asarray(head), jnp.zeros(3), jnp.asarray(la), jnp.asarray(ra),
+                             jnp.array([0.01, 0.0, 0.0]), jnp.array([-0.01, 0.01, 0.0]))  # fmt: skip
+
+
+def ideal_edge_maps(rig, dims, pose, n=30, blur=1.2):
+    """Gradient maps with the model's own silhouette lines drawn in (an ideal edge image)."""
+    import cv2
+    import jax.numpy as jnp
+
+    import kinematics as kin
+    from jaxmocap.cameras import camera_center, project
+
+    pts = kin.upper_body_points(dims, pose)
+    out = []
+    for cam in (rig.left, rig.right):
+        img = np.zeros((cam.height, cam.width), np.float32)
+        for arm in (0, 1):
+            s, e, h = pts[1 + 3 * arm], pts[2 + 3 * arm], pts[3 + 3 * arm]
+            c, _ = kin.arm_contour_points(dims, s, e, h, camera_center(cam), n)
+            uv = np.asarray(project(cam, c.reshape(-1, 3)).pixels).reshape(4, n, 2)
+            for line in uv:
+                cv2.polylines(img, [np.round(line * 4).astype(np.int32)], False, 1.0, 2, cv2.LINE_AA, shift=2)
+        img = cv2.GaussianBlur(img, (0, 0), blur)
+        out.append(img / img.max())
+    return jnp.asarray(np.stack(out)), pts

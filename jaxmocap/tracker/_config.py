@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
 
 import kinematics as kin
 
@@ -10,6 +14,8 @@ import kinematics as kin
 FUSIONS = ("prioritized", "product")
 NOISES = ("adaptive", "constant")
 SHOULDERS = ("adaptive", "static")
+IK_GATES = ("exact", "soft")
+RESAMPLINGS = ("systematic", "soft")
 
 
 class TrackerConfig(eqx.Module):
@@ -74,6 +80,21 @@ class TrackerConfig(eqx.Module):
     """Elbow angle limits (theta4 <= 0, fully folded is not human)."""
     elbow_max: float = eqx.field(static=True, default=0.0)
 
+    # Relaxations for gradient-based studies (jaxmocap.tracker.tracking_loss); the defaults are
+    # the paper's exact algorithm.
+    fusion_softness: float = eqx.field(static=True, default=0.0)
+    """0: Algorithm 1 step 3's hard test |p_h - f_d(s)| < t_d. > 0: a logistic step of this width
+    (m) in the distance, so the result depends smoothly on t_d."""
+    ik_gate: str = eqx.field(static=True, default="exact")
+    """'exact': round(ik_fraction P) particles of run 1 are IK samples. 'soft': slot k is an IK
+    sample with gate sigmoid(ik_fraction P - k - 1/2) (a relaxation: differentiable in
+    ik_fraction, equal to 'exact' up to the one slot at the boundary)."""
+    resampling: str = eqx.field(static=True, default="systematic")
+    """'systematic' (indices carry no gradient), or 'soft' (Karkus et al. 2018: draw from
+    a w + (1 - a) / P and carry w / q as importance weights, so gradients reach the weights)."""
+    soft_resampling_mix: float = eqx.field(static=True, default=0.5)
+    """The mixing a of 'soft' resampling."""
+
     def __check_init__(self):
         if self.fusion not in FUSIONS:
             raise ValueError(f"TrackerConfig.fusion must be one of {FUSIONS}, got {self.fusion!r}")
@@ -91,7 +112,35 @@ class TrackerConfig(eqx.Module):
             raise ValueError(f"TrackerConfig.anneal needs {self.num_runs} entries, got {len(self.anneal)}")
         if self.contour_points < 1:
             raise ValueError("TrackerConfig.contour_points must be >= 1")
+        if self.ik_gate not in IK_GATES:
+            raise ValueError(f"TrackerConfig.ik_gate must be one of {IK_GATES}, got {self.ik_gate!r}")
+        if self.resampling not in RESAMPLINGS:
+            raise ValueError(f"TrackerConfig.resampling must be one of {RESAMPLINGS}, got {self.resampling!r}")
+        if not 0.0 < self.soft_resampling_mix <= 1.0:
+            raise ValueError(f"TrackerConfig.soft_resampling_mix must be in (0, 1], got {self.soft_resampling_mix}")
+        if self.fusion_softness < 0:
+            raise ValueError(f"TrackerConfig.fusion_softness must be >= 0, got {self.fusion_softness}")
 
     @property
     def num_ik_particles(self) -> int:
         return int(round(self.ik_fraction * self.num_particles)) if self.ik_sampling else 0
+
+
+class FilterParams(NamedTuple):
+    """The continuous parameters of the arm filter as arrays, so they can be traced: pass them to
+    :func:`jaxmocap.tracker.tracker_step` / ``track_arms`` (``params=``) to differentiate with
+    respect to them. By default they are taken from the :class:`TrackerConfig`."""
+
+    t_d: Float[Array, ""]
+    s_g: Float[Array, ""]
+    s_d: Float[Array, ""]
+    angle_noise: Float[Array, ""]
+    """The adaptive-noise gain: angle noise (rad) at edge error 1."""
+    offset_noise: Float[Array, ""]
+    ik_fraction: Float[Array, ""]
+    """Only differentiable with ``ik_gate='soft'``; with 'exact' the count comes from the config."""
+
+
+def filter_params(config: TrackerConfig, dtype=jnp.float32) -> FilterParams:
+    """The :class:`FilterParams` of a configuration."""
+    return FilterParams(*(jnp.asarray(getattr(config, f), dtype) for f in FilterParams._fields))

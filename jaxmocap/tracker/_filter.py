@@ -25,7 +25,7 @@ import kinematics as kin
 
 from .._resampling import systematic_resample
 from ..cameras import StereoRig, camera_center
-from ._config import TrackerConfig
+from ._config import FilterParams, TrackerConfig
 from ._likelihood import edge_error, fuse
 
 
@@ -148,9 +148,10 @@ def _ik_particles(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation
     return jnp.concatenate([theta, jnp.broadcast_to(offset, (n, 3))], axis=-1)
 
 
-def _sigma(config: TrackerConfig, dtype) -> Array:
-    off = 0.0 if config.shoulder == "static" else config.offset_noise
-    return jnp.array([config.angle_noise] * 4 + [off] * 3, dtype=dtype)
+def _sigma(config: TrackerConfig, dtype, params: FilterParams | None = None) -> Array:
+    angle, off = (config.angle_noise, config.offset_noise) if params is None else params[3:5]
+    off = 0.0 * off if config.shoulder == "static" else off
+    return jnp.concatenate([jnp.full((4,), angle, dtype), jnp.full((3,), off, dtype)])
 
 
 def _mode_mean(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation, particles: Array,
@@ -170,28 +171,51 @@ def _mode_mean(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation, p
     return jnp.sum(w[:, None] * particles, axis=0)
 
 
+def _resample(config: TrackerConfig, key: PRNGKeyArray, particles: Array, log_w: Array):
+    """Resampled particles and the log importance weights they carry (0 for systematic)."""
+    n = config.num_particles
+    if config.resampling == "systematic":
+        idx = systematic_resample(key, log_w, n)
+        return particles[idx], jnp.zeros((n,), log_w.dtype)
+    # soft resampling (Karkus et al. 2018): draw from q = a w + (1 - a) / n, keep w / q
+    a = config.soft_resampling_mix
+    log_wn = jax.nn.log_softmax(log_w)
+    log_q = jnp.logaddexp(jnp.log(a) + log_wn, jnp.log1p(-a) - jnp.log(n)) if a < 1 else log_wn
+    idx = systematic_resample(key, jax.lax.stop_gradient(log_q), n)
+    return particles[idx], log_wn[idx] - log_q[idx]
+
+
 def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: ArmState,
-             obs: ArmObservation, *, key: PRNGKeyArray) -> tuple[ArmState, ArmInfo]:  # fmt: skip
-    """One frame of one arm's annealed particle filter."""
+             obs: ArmObservation, *, key: PRNGKeyArray,
+             params: FilterParams | None = None) -> tuple[ArmState, ArmInfo]:  # fmt: skip
+    """One frame of one arm's annealed particle filter.
+
+    ``params`` gives the continuous parameters as (traceable) arrays; by default the config's.
+    """
     n = config.num_particles
     dtype = state.particles.dtype
-    sigma = _sigma(config, dtype)
+    sigma = _sigma(config, dtype, params)
     evaluate = jax.vmap(lambda s: particle_errors(config, dims, rig, p, obs, s))
     keys = jr.split(key, config.num_runs)
 
     def run(particles, log_w, k, scale, with_ik: bool):
         k_res, k_noise, k_ik = jr.split(k, 3)
-        idx = systematic_resample(k_res, log_w, n)
-        parts = particles[idx]
+        parts, carried = _resample(config, k_res, particles, log_w)
         parts = parts + scale * sigma * jr.normal(k_noise, parts.shape, dtype)
-        n_ik = config.num_ik_particles
-        if with_ik and n_ik > 0:
+        if with_ik and config.ik_sampling and config.ik_gate == "soft":
+            frac = config.ik_fraction if params is None else params.ik_fraction
+            ik = _ik_particles(config, dims, p, obs, state.estimate[4:], k_ik, n)
+            gate = jax.nn.sigmoid(4.0 * (frac * n - jnp.arange(n, dtype=dtype) - 0.5))
+            gate = jnp.where(obs.hand_measured, gate, 0.0)[:, None]
+            parts = gate * ik + (1.0 - gate) * parts
+        elif with_ik and config.num_ik_particles > 0:
+            n_ik = config.num_ik_particles
             ik = _ik_particles(config, dims, p, obs, state.estimate[4:], k_ik, n_ik)
             parts = jnp.where(obs.hand_measured, parts.at[:n_ik].set(ik), parts)
         parts = _clamp(config, p, parts)
         e_g, e_d = evaluate(parts)
-        log_w, _, _ = fuse(e_g, e_d, state.e_d_prev, config, obs.hand_measured)
-        return parts, log_w
+        log_w, _, _ = fuse(e_g, e_d, state.e_d_prev, config, obs.hand_measured, params)
+        return parts, log_w + carried
 
     level = _noise_scale(config, state.e_g_prev, 0) / config.anneal[0]
     anneal = jnp.asarray(config.anneal[: config.num_runs], dtype)
@@ -206,7 +230,7 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
         (particles, log_w), _ = jax.lax.scan(body, (particles, log_w), (keys[1:], anneal[1:]))
     w = jax.nn.softmax(log_w)
     estimate = _clamp(config, p, _mode_mean(config, dims, p, obs, particles, log_w))
-    e_g_est, e_d_est = particle_errors(config, dims, rig, p, obs, estimate)
+    e_g_est, e_d_est = particle_errors(config, dims, rig, p, obs, estimate)  # for the next frame
     e_d_est = jnp.where(obs.hand_measured, e_d_est, state.e_d_prev)
     shoulder, elbow, hand = arm_points(dims, p, obs, estimate)
     new_state = ArmState(particles, log_w, estimate, e_d_est, e_g_est)

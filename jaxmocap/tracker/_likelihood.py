@@ -7,11 +7,12 @@ measured hand and the model hand.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float
 
 from ..cameras import Camera, project
-from ._config import TrackerConfig
+from ._config import FilterParams, TrackerConfig
 
 
 def bilinear_lookup(image: Float[Array, "H W"], uv: Float[Array, "*batch 2"]) -> Float[Array, " *batch"]:
@@ -56,7 +57,7 @@ def edge_error(
 
 def fuse_prioritized(
     e_g: Float[Array, "*batch"], e_d: Float[Array, "*batch"], e_d_prev: Float[Array, ""],
-    config: TrackerConfig, hand_measured: Bool[Array, ""],
+    config: TrackerConfig, hand_measured: Bool[Array, ""], params: FilterParams | None = None,
 ) -> tuple[Float[Array, "*batch"], Float[Array, "*batch"], Float[Array, "*batch"]]:  # fmt: skip
     """Algorithm 1 steps 3-6, returning (log pi, e_g used, e_d used).
 
@@ -64,29 +65,38 @@ def fuse_prioritized(
     1; step 4 divides by the previous frame's distance error (floored, see
     ``TrackerConfig.min_prev_distance``) and scales by s_d; step 5 cuts it at 50; step 6
     pi = exp(-(e_d + s_g e_g)). Without a hand measurement only the edge cue is used.
+    With ``config.fusion_softness > 0`` the step 3 test is a logistic step in the distance.
+    ``params`` (traced values of t_d, s_g, s_d) override the config's.
     """
-    near = e_d < config.t_d**2
-    e_d1 = jnp.where(near, 0.0, e_d)
-    e_g1 = jnp.where(near, e_g, 1.0)
-    e_d2 = config.s_d * e_d1 / jnp.maximum(e_d_prev, config.min_prev_distance**2)
+    t_d, s_g, s_d = (config.t_d, config.s_g, config.s_d) if params is None else params[:3]
+    if config.fusion_softness > 0:
+        dist = jnp.sqrt(jnp.maximum(e_d, 1e-12))
+        near = jax.nn.sigmoid((t_d - dist) / config.fusion_softness)
+    else:
+        near = (e_d < t_d**2).astype(e_d.dtype)
+    e_d1 = (1.0 - near) * e_d
+    e_g1 = near * e_g + (1.0 - near)
+    e_d2 = s_d * e_d1 / jnp.maximum(e_d_prev, config.min_prev_distance**2)
     e_d3 = jnp.minimum(e_d2, config.cutoff)
     e_d3 = jnp.where(hand_measured, e_d3, 0.0)
     e_g1 = jnp.where(hand_measured, e_g1, e_g)
-    return -(e_d3 + config.s_g * e_g1), e_g1, e_d3
+    return -(e_d3 + s_g * e_g1), e_g1, e_d3
 
 
 def fuse_product(
     e_g: Float[Array, "*batch"], e_d: Float[Array, "*batch"], e_d_prev: Float[Array, ""],
-    config: TrackerConfig, hand_measured: Bool[Array, ""],
+    config: TrackerConfig, hand_measured: Bool[Array, ""], params: FilterParams | None = None,
 ) -> tuple[Float[Array, "*batch"], Float[Array, "*batch"], Float[Array, "*batch"]]:  # fmt: skip
     """Conventional fusion: the product of Eqs. (2) and (4), with the same normalisation of e_d
     by the previous frame's error and the same cut-off, so only the prioritisation differs."""
-    e_dn = jnp.minimum(config.s_d * e_d / jnp.maximum(e_d_prev, config.min_prev_distance**2), config.cutoff)
+    s_g, s_d = (config.s_g, config.s_d) if params is None else (params.s_g, params.s_d)
+    e_dn = jnp.minimum(s_d * e_d / jnp.maximum(e_d_prev, config.min_prev_distance**2), config.cutoff)
     e_dn = jnp.where(hand_measured, e_dn, 0.0)
-    return -(e_dn + config.s_g * e_g), e_g, e_dn
+    return -(e_dn + s_g * e_g), e_g, e_dn
 
 
-def fuse(e_g, e_d, e_d_prev, config: TrackerConfig, hand_measured):
+def fuse(e_g, e_d, e_d_prev, config: TrackerConfig, hand_measured, params: FilterParams | None = None):
+    """The configured fusion (``config.fusion``) of edge and distance errors into log weights."""
     if config.fusion == "prioritized":
-        return fuse_prioritized(e_g, e_d, e_d_prev, config, hand_measured)
-    return fuse_product(e_g, e_d, e_d_prev, config, hand_measured)
+        return fuse_prioritized(e_g, e_d, e_d_prev, config, hand_measured, params)
+    return fuse_product(e_g, e_d, e_d_prev, config, hand_measured, params)

@@ -12,7 +12,7 @@ from jaxtyping import Array, Bool, Float, PRNGKeyArray
 import kinematics as kin
 
 from ..cameras import StereoRig
-from ._config import TrackerConfig
+from ._config import FilterParams, TrackerConfig
 from ._filter import ArmInfo, ArmObservation, ArmParams, ArmState, arm_params, arm_step, init_arm_state
 
 
@@ -46,14 +46,17 @@ def init_tracker(config: TrackerConfig, dims: kin.HumanBodyDimensions, *, key: P
 
 def tracker_step(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: StereoRig,
                  state: TrackerState, obs: FrameObservation, *, key: PRNGKeyArray,
-                 ) -> tuple[TrackerState, ArmInfo]:  # fmt: skip
-    """One frame for both arms; the returned info has a leading arm axis (left, right)."""
+                 params: FilterParams | None = None) -> tuple[TrackerState, ArmInfo]:  # fmt: skip
+    """One frame for both arms; the returned info has a leading arm axis (left, right).
+
+    ``params``: the continuous filter parameters as arrays (to differentiate; default: config).
+    """
     p = arm_params(dims, config)
     keys = jr.split(key, 2)
 
     def one(pp: ArmParams, st: ArmState, hand, measured, k):
         o = ArmObservation(obs.gradients, obs.head, hand, measured, obs.base_rotation)
-        return arm_step(config, dims, rig, pp, st, o, key=k)
+        return arm_step(config, dims, rig, pp, st, o, key=k, params=params)
 
     arms, info = jax.vmap(one)(p, state.arms, obs.hands, obs.hands_measured, keys)
     return TrackerState(arms), info
@@ -61,7 +64,8 @@ def tracker_step(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: Ster
 
 def track_arms(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: StereoRig,
                observations: FrameObservation, *, key: PRNGKeyArray,
-               state: TrackerState | None = None) -> tuple[TrackerState, ArmInfo]:  # fmt: skip
+               state: TrackerState | None = None,
+               params: FilterParams | None = None) -> tuple[TrackerState, ArmInfo]:  # fmt: skip
     """Run the arm filters over a sequence (observations with a leading T axis) as one scan.
 
     Returns the final state (to continue a stream chunk by chunk) and per-frame info with
@@ -76,6 +80,6 @@ def track_arms(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: Stereo
 
     def body(st, xs):
         obs, k = xs
-        return tracker_step(config, dims, rig, st, obs, key=k)
+        return tracker_step(config, dims, rig, st, obs, key=k, params=params)
 
     return jax.lax.scan(body, state, (observations, keys))

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import kinematics as kin
-from jaxmocap.cameras import armar_head_rig, camera_center, project
+from jaxmocap.cameras import armar_head_rig, camera_center
 from jaxmocap.tracker import (
     ArmObservation,
     FrameObservation,
@@ -25,6 +25,7 @@ from jaxmocap.tracker import (
     track_arms,
 )
 from jaxmocap.tracker._filter import ArmState
+from tests.helpers import ideal_edge_maps as _model_gradients, tracker_test_pose as _pose
 
 
 CFG = TrackerConfig()
@@ -75,30 +76,6 @@ def test_bilinear_lookup_matches_opencv_remap():
     # exact at pixel centres and 0 outside
     np.testing.assert_allclose(bilinear_lookup(jnp.asarray(img), jnp.array([[3.0, 5.0]])), img[5, 3])
     np.testing.assert_allclose(bilinear_lookup(jnp.asarray(img), jnp.array([[-2.0, 5.0], [10.0, 60.0]])), 0.0)
-
-
-def _pose(head=(0.0, -0.35, 2.0)):
-    la = np.array([0.5, 0.1, -0.6, -1.2])
-    ra = np.array([0.4, 0.2, 0.5, -0.8])
-    return kin.UpperBodyPose(jnp.asarray(head), jnp.zeros(3), jnp.asarray(la), jnp.asarray(ra),
-                             jnp.array([0.01, 0.0, 0.0]), jnp.array([-0.01, 0.01, 0.0]))  # fmt: skip
-
-
-def _model_gradients(rig, dims, pose, n=30, blur=1.2):
-    """Gradient maps with the model's own silhouette lines drawn in (an ideal edge image)."""
-    pts = kin.upper_body_points(dims, pose)
-    out = []
-    for cam in (rig.left, rig.right):
-        img = np.zeros((cam.height, cam.width), np.float32)
-        for arm in (0, 1):
-            s, e, h = pts[1 + 3 * arm], pts[2 + 3 * arm], pts[3 + 3 * arm]
-            c, _ = kin.arm_contour_points(dims, s, e, h, camera_center(cam), n)
-            uv = np.asarray(project(cam, c.reshape(-1, 3)).pixels).reshape(4, n, 2)
-            for line in uv:
-                cv2.polylines(img, [np.round(line * 4).astype(np.int32)], False, 1.0, 2, cv2.LINE_AA, shift=2)
-        img = cv2.GaussianBlur(img, (0, 0), blur)
-        out.append(img / img.max())
-    return jnp.asarray(np.stack(out)), pts
 
 
 def _arm_obs(grads, pts, arm, measured=True):
