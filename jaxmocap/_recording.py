@@ -97,15 +97,36 @@ def read_ground_truth(path: str | os.PathLike) -> GroundTruth:
     missing = [k for k in GT_KEYS if k not in data.files]
     if missing:
         raise ValueError(f"{path}: ground truth is missing keys {missing}")
-    gt = GroundTruth(
-        fps=float(data["fps"]),
-        joint_names=tuple(str(s) for s in data["joint_names"]),
-        joints_left_cam=data["joints_left_cam"],
-        arm_angles=data["arm_angles"],
-        shoulder_offsets=data["shoulder_offsets"],
-        hand_visible=data["hand_visible"].astype(bool),
-    )
+    try:
+        gt = GroundTruth(
+            fps=float(data["fps"]),
+            joint_names=tuple(str(s) for s in np.atleast_1d(data["joint_names"])),
+            joints_left_cam=np.asarray(data["joints_left_cam"], dtype=np.float64),
+            arm_angles=np.asarray(data["arm_angles"], dtype=np.float64),
+            shoulder_offsets=np.asarray(data["shoulder_offsets"], dtype=np.float64),
+            hand_visible=np.asarray(data["hand_visible"]).astype(bool),
+        )
+    except Exception as e:  # object arrays, text where numbers belong, a damaged zip member, ...
+        raise ValueError(
+            f"{path}: ground truth has an unreadable field or one of the wrong type or shape "
+            f"({type(e).__name__}: {e})"
+        ) from None
     return _check_gt(gt, str(path))
+
+
+def _read_fps(calib: pathlib.Path) -> float | None:
+    """The optional ``fps`` field of a recording's calib.yaml (None when absent)."""
+    fs = cv2.FileStorage(str(calib), cv2.FILE_STORAGE_READ)
+    try:
+        node = fs.getNode("fps")
+        if node.empty() or node.isNone():
+            return None
+        fps = node.real() if (node.isReal() or node.isInt()) else None
+    finally:
+        fs.release()
+    if fps is None or not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"{calib}: field 'fps' must be a positive number (frames per second)")
+    return float(fps)
 
 
 def _prepare_output_dir(out: pathlib.Path, force: bool) -> None:
@@ -208,10 +229,7 @@ class Recording:
             raise FileNotFoundError(f"{self.path}: no calib.yaml in the recording folder")
         self.rig = read_stereo_calibration(calib)
         self.size = self.rig.left.image_size
-        fs = cv2.FileStorage(str(calib), cv2.FILE_STORAGE_READ)
-        node = fs.getNode("fps")
-        fps = None if node.empty() else float(node.real())
-        fs.release()
+        fps = _read_fps(calib)
         self._pngs = None
         if (self.path / "left").is_dir() or (self.path / "right").is_dir():
             self._pngs = [self._list_pngs(side) for side in ("left", "right")]
@@ -227,7 +245,8 @@ class Recording:
                 if not cap.isOpened():
                     raise ValueError(f"{f}: OpenCV cannot open this video")
                 counts.append(int(cap.get(cv2.CAP_PROP_FRAME_COUNT)))
-                fps = fps or float(cap.get(cv2.CAP_PROP_FPS)) or None
+                video_fps = float(cap.get(cv2.CAP_PROP_FPS))
+                fps = fps or (video_fps if np.isfinite(video_fps) and video_fps > 0 else None)
                 cap.release()
             self.source = "mp4"
         else:

@@ -48,6 +48,7 @@ from ._tree import KinematicTree
 from ._urdf import rpy_to_matrix
 from ._urdf_writer import axis_angle_matrix, matrix_to_rpy
 
+
 _ANGLE_UNITS = {"radian": 1.0, "rad": 1.0, "degree": math.pi / 180.0, "deg": math.pi / 180.0}
 _LENGTH_UNITS = {"mm": 1000.0, "millimeter": 1000.0, "m": 1.0, "meter": 1.0}  # divisors to metres
 _TIME_UNITS = {
@@ -102,9 +103,12 @@ def _float(el: ET.Element, name: str, where: str, default: float | None = None) 
             raise ValueError(f"{where}: <{el.tag}> is missing the attribute {name!r}")
         return default
     try:
-        return float(v)
+        value = float(v)
     except ValueError:
         raise ValueError(f"{where}: <{el.tag}> attribute {name}={v!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{where}: <{el.tag}> attribute {name}={v!r} is not a finite number")
+    return value
 
 
 def _unit_attr(el: ET.Element, kind: str) -> str | None:

@@ -33,13 +33,20 @@ def rpy_to_matrix(rpy) -> np.ndarray:
     )
 
 
-def _origin_matrix(origin) -> np.ndarray:
+def _finite(values, where: str, field: str) -> list[float]:
+    out = [float(v) for v in values]
+    if not all(math.isfinite(v) for v in out):
+        raise ValueError(f"{where}: {field} must be finite numbers, got {' '.join(map(str, out))}")
+    return out
+
+
+def _origin_matrix(origin, where: str) -> np.ndarray:
     t = np.eye(4)
     if origin is not None:
         if origin.rpy is not None:
-            t[:3, :3] = rpy_to_matrix(origin.rpy)
+            t[:3, :3] = rpy_to_matrix(_finite(origin.rpy, where, "<origin rpy>"))
         if origin.xyz is not None:
-            t[:3, 3] = [float(v) for v in origin.xyz]
+            t[:3, 3] = _finite(origin.xyz, where, "<origin xyz>")
     return t
 
 
@@ -106,8 +113,9 @@ def tree_from_urdf(urdf: str | os.PathLike, *, dtype=jnp.float64) -> KinematicTr
         else:
             kind = _TYPE_MAP[joint.type]
             types.append(kind)
-            origins.append(_origin_matrix(joint.origin))
-            axis = np.array([0.0, 0.0, 1.0] if joint.axis is None else [float(v) for v in joint.axis])
+            jwhere = f"{where}: joint {joint.name!r}"
+            origins.append(_origin_matrix(joint.origin, jwhere))
+            axis = np.array([0.0, 0.0, 1.0] if joint.axis is None else _finite(joint.axis, jwhere, "<axis xyz>"))
             norm = np.linalg.norm(axis)
             if kind != "fixed" and not norm > 0:
                 raise ValueError(f"{where}: joint {joint.name!r} has a zero axis")
@@ -120,10 +128,11 @@ def tree_from_urdf(urdf: str | os.PathLike, *, dtype=jnp.float64) -> KinematicTr
                 lim = joint.limit
                 lo, hi, v = -np.inf, np.inf, np.inf
                 if lim is not None and joint.type != "continuous":
-                    lo = -np.inf if lim.lower is None else float(lim.lower)
-                    hi = np.inf if lim.upper is None else float(lim.upper)
-                if lim is not None and lim.velocity:
-                    v = abs(float(lim.velocity))
+                    lo = -np.inf if lim.lower is None else _finite([lim.lower], jwhere, "<limit lower>")[0]
+                    hi = np.inf if lim.upper is None else _finite([lim.upper], jwhere, "<limit upper>")[0]
+                if lim is not None and lim.velocity is not None:
+                    (v,) = _finite([lim.velocity], jwhere, "<limit velocity>")
+                    v = abs(v) if v else np.inf
                 if lo > hi:
                     raise ValueError(f"{where}: joint {joint.name!r} has lower limit {lo} > upper {hi}")
                 lower.append(lo)

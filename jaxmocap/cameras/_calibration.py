@@ -66,7 +66,13 @@ def _read_int(fs: cv2.FileStorage, path: pathlib.Path, name: str) -> int:
 def _read_matrix(fs: cv2.FileStorage, path: pathlib.Path, name: str) -> np.ndarray:
     node = _node(fs, path, name)
     if node.isMap():
-        m = node.mat()
+        try:
+            m = node.mat()
+        except cv2.error as err:  # a damaged !!opencv-matrix (missing dt, rows or data)
+            raise ValueError(
+                f"{path}: field '{name}' is not a valid OpenCV matrix (!!opencv-matrix with rows, "
+                f"cols, dt and data): {str(err).strip().splitlines()[-1][:200]}"
+            ) from None
         if m is None:
             raise ValueError(f"{path}: field '{name}' is not an OpenCV matrix (!!opencv-matrix)")
         m = np.asarray(m, dtype=np.float64)

@@ -35,6 +35,7 @@ from ._motion import (
     snap_fps,
 )
 
+
 _POSITION_CHANNELS = {"xposition": 0, "yposition": 1, "zposition": 2}
 _ROTATION_CHANNELS = {"xrotation": 0, "yrotation": 1, "zrotation": 2}
 
@@ -208,7 +209,9 @@ def parse_bvh(text: str, *, source: str = "") -> _RawBvh:
             f"{frame_count}' x {num_channels} channels = {needed}"
         )
     if not np.all(np.isfinite(values)):
-        raise ValueError(f"{source}: the MOTION section contains non-finite numbers")
+        for n, toks in rest:  # name the line of the first non-finite value
+            if not all(math.isfinite(float(t)) for t in toks):
+                raise lines.error(n, f"non-finite motion values must not occur, got {' '.join(toks)!r}")
     return _RawBvh(
         names=raw["names"],
         parents=raw["parents"],

@@ -12,12 +12,19 @@ rewrites POINT:FRAMES to match), so the frame range is read from the raw header 
 
 from __future__ import annotations
 
+import math
 import os
 import struct
 
 import numpy as np
 
 from ._motion import MotionRecording, check_frames, length_scale, snap_fps
+
+
+_PROCESSORS = {84: "<", 85: "<", 86: ">"}  # Intel, DEC (little-endian integers), MIPS
+_PARAM_TYPES = {-1: 1, 1: 1, 2: 2, 4: 4}  # data type -> bytes per element
+_MAX_DIMS = 7
+_CORRUPT = "not a readable C3D file (truncated or corrupt): "
 
 
 def _header_frame_range(path: str) -> tuple[int, int] | None:
@@ -39,6 +46,150 @@ def _header_frame_range(path: str) -> tuple[int, int] | None:
     if last == 0xFFFF or last < first:  # 16-bit overflow: longer files keep the count elsewhere
         return None
     return first, last
+
+
+def _check_structure(path: str, size: int) -> int:
+    """Check the header and the parameter section of a C3D file before ezc3d reads it.
+
+    ezc3d (1.7) crashes the interpreter (segmentation fault) or spends tens of seconds on some
+    damaged files, e.g. a parameter with more than 7 dimensions or a name length that runs past
+    the section. This walks the parameter records as the C3D format defines them (name length,
+    group id, name, offset to the next record, then for a parameter its type, dimensions, data and
+    description) and refuses a file whose records do not fit, so that only structurally sound
+    files reach ezc3d.
+
+    Returns:
+        The number of 3-D points the header announces (word 2).
+
+    Raises:
+        ValueError: naming the file and the first inconsistency found.
+    """
+
+    def bad(detail: str) -> ValueError:
+        return ValueError(f"{path}: {_CORRUPT}{detail}")
+
+    with open(path, "rb") as f:
+        head = f.read(512)
+        param_block = head[0]
+        if param_block < 2:
+            raise bad(
+                f"header byte 1 (first parameter block) is {param_block}, "
+                "it must be at least 2"
+            )
+        start = (param_block - 1) * 512
+        if start + 4 > size:
+            raise bad(
+                f"the parameter section starts at byte {start}, the file has "
+                f"{size} bytes"
+            )
+        f.seek(start)
+        section_head = f.read(4)
+        num_blocks, proc = section_head[2], section_head[3]
+        endian = _PROCESSORS.get(proc)
+        if endian is None:
+            raise bad(
+                f"unknown processor type {proc} in the parameter section "
+                "(84 Intel, 85 DEC, 86 MIPS)"
+            )
+        if num_blocks == 0:
+            raise bad("the parameter section has 0 blocks")
+        end = start + num_blocks * 512
+        if end > size:
+            raise bad(
+                f"the parameter section needs {num_blocks} blocks (up to byte "
+                f"{end}), the file has {size} bytes"
+            )
+        f.seek(start)
+        section = f.read(num_blocks * 512)
+    (data_block,) = struct.unpack(endian + "H", head[16:18])
+    if data_block < param_block + num_blocks:
+        raise bad(
+            f"header: the data starts at block {data_block}, inside the "
+            f"parameter section (blocks {param_block}..{param_block + num_blocks - 1})"
+        )
+
+    groups: set[int] = set()
+    group_names: dict[int, str] = {}
+    rates: dict[int, bytes] = {}  # group id -> the first 4 bytes of its RATE parameter (float)
+    used_groups: dict[int, str] = {}
+    pos = 4
+    while pos + 2 <= len(section):
+        name_len = abs(struct.unpack("b", section[pos : pos + 1])[0])
+        if name_len == 0:
+            break
+        group = struct.unpack("b", section[pos + 1 : pos + 2])[0]
+        name_end = pos + 2 + name_len
+        if name_end + 2 > len(section) or group == 0:
+            raise bad(f"parameter record at byte {start + pos}: name or group id out of range")
+        name = section[pos + 2 : name_end].decode("latin-1")
+        (offset,) = struct.unpack(endian + "h", section[name_end : name_end + 2])
+        next_pos = name_end + offset if offset > 0 else len(section)
+        if offset < 0 or next_pos > len(section):
+            raise bad(
+                f"parameter record {name!r} at byte {start + pos} (its link to the next "
+                f"record, {offset}, points outside the parameter section)"
+            )
+        body = name_end + 2
+        if group < 0:
+            groups.add(-group)
+            group_names[-group] = name.upper()
+            needed = body + 1
+        else:
+            used_groups.setdefault(group, name)
+            if body + 2 > next_pos:
+                raise bad(f"parameter {name!r}: record too short")
+            ptype = struct.unpack("b", section[body : body + 1])[0]
+            ndims = section[body + 1]
+            if ptype not in _PARAM_TYPES or ndims > _MAX_DIMS:
+                raise bad(
+                    f"parameter {name!r} at byte {start + pos} (data type {ptype}, "
+                    f"{ndims} dimensions; C3D allows types -1, 1, 2, 4 and at most 7 dimensions)"
+                )
+            dims = section[body + 2 : body + 2 + ndims]
+            count = int(np.prod(np.frombuffer(dims, np.uint8), dtype=np.int64)) if ndims else 1
+            needed = body + 2 + ndims + count * _PARAM_TYPES[ptype] + 1
+            if name.upper() == "RATE" and ptype == 4 and count >= 1 and needed <= next_pos:
+                rates[group] = section[body + 2 + ndims : body + 6 + ndims]
+        if needed <= next_pos:
+            needed += section[needed - 1]  # the description's length byte, then its characters
+        if needed > next_pos:
+            raise bad(
+                f"parameter record {name!r} at byte {start + pos} (its data runs past the "
+                "next record)"
+            )
+        if offset == 0:
+            break
+        pos = next_pos
+    orphans = sorted(set(used_groups) - groups)
+    if orphans:
+        raise bad(
+            f"parameter {used_groups[orphans[0]]!r} belongs "
+            f"to group {orphans[0]}, which is not defined"
+        )
+    if not groups:
+        raise bad("the parameter section defines no group")
+    point_group = next((g for g, n in group_names.items() if n == "POINT"), None)
+    if point_group in rates and proc != 85:  # DEC floats are not IEEE; ezc3d converts those
+        (rate,) = struct.unpack(endian + "f", rates[point_group])
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"{path} (POINT:RATE): frame rate must be a positive number, got {rate}")
+
+    num_points, analog_words = struct.unpack(endian + "HH", head[2:6])
+    first, last = struct.unpack(endian + "HH", head[6:10])
+    if last != 0xFFFF and last >= first:
+        # the sign bit of the scale factor (header words 7-8, a float; negative: float data)
+        sign_byte = {84: 15, 85: 13, 86: 12}[proc]
+        word = 4 if head[sign_byte] & 0x80 else 2
+        frame_bytes = (4 * num_points + analog_words) * word
+        frames = last - first + 1
+        available = size - (data_block - 1) * 512
+        if frame_bytes * frames > max(available, 0):
+            raise ValueError(
+                f"{path}: truncated C3D: the header announces {frames} frames ({first}..{last}) of "
+                f"{frame_bytes} bytes, the data section holds {max(available, 0)} bytes "
+                f"({max(available, 0) // frame_bytes if frame_bytes else 0} complete frames)"
+            )
+    return num_points
 
 
 def read_c3d(path: str | os.PathLike) -> MotionRecording:
@@ -74,10 +225,11 @@ def read_c3d(path: str | os.PathLike) -> MotionRecording:
             f"{path}: truncated or not a C3D file ({size} bytes; a C3D file has at least a "
             "512-byte header and a parameter block)"
         )
+    header_points = _check_structure(path, size)
     try:
         c3d = ezc3d.c3d(path)
     except (RuntimeError, OSError, ValueError, IndexError) as e:
-        raise ValueError(f"{path}: not a readable C3D file (truncated or corrupt): {e}") from None
+        raise ValueError(f"{path}: {_CORRUPT}{e}") from None
 
     params = c3d["parameters"]
     point = params.get("POINT", {})
@@ -102,6 +254,16 @@ def read_c3d(path: str | os.PathLike) -> MotionRecording:
         raise ValueError(
             f"{path}: truncated C3D: the header announces {expected} frames "
             f"({frame_range[0]}..{frame_range[1]}), the data section holds {num_frames}"
+        )
+    if expected is not None and num_frames > expected:
+        raise ValueError(
+            f"{path}: corrupt C3D: the header announces {expected} frames "
+            f"({frame_range[0]}..{frame_range[1]}), POINT:FRAMES says {num_frames}"
+        )
+    if num_points != header_points:
+        raise ValueError(
+            f"{path}: corrupt C3D: the header announces {header_points} 3-D points, POINT:USED says "
+            f"{num_points}"
         )
     if num_frames == 0:
         raise ValueError(f"{path}: the file has no frames")

@@ -49,6 +49,7 @@ import numpy as np
 from ._bvh import bvh_forward_kinematics
 from ._motion import MotionRecording, axis_vector, resolve_name
 
+
 UPPER_BODY_POINTS: tuple[str, ...] = (
     "head",
     "l_shoulder",
@@ -268,11 +269,15 @@ def load_marker_set(name_or_path: str | os.PathLike) -> MarkerSet:
             f"unknown marker set {text_name!r}; built-in sets: {', '.join(list_marker_sets())} "
             "(or give the path of a JSON file)"
         )
+    if os.path.isdir(text_name):
+        raise ValueError(f"{text_name} is a directory, not a marker set JSON file")
     with opener() as f:
         try:
             data = json.load(f)
         except json.JSONDecodeError as e:
             raise ValueError(f"{source}: not valid JSON: {e}") from None
+        except UnicodeDecodeError as e:
+            raise ValueError(f"{source}: not a UTF-8 text file ({e})") from None
     return marker_set_from_dict(data, source=source)
 
 

@@ -15,6 +15,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+
 # ----------------------------------------------------------------------------- units
 
 LENGTH_UNITS: dict[str, float] = {

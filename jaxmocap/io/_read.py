@@ -9,6 +9,7 @@ from ._c3d import read_c3d
 from ._motion import MotionRecording
 from ._vicon_csv import read_vicon_csv
 
+
 READERS = {".bvh": read_bvh, ".c3d": read_c3d, ".csv": read_vicon_csv}
 """File extension -> reader."""
 

@@ -134,9 +134,12 @@ def read_vicon_csv(path: str | os.PathLike) -> MotionRecording:
         if not cell:
             return np.nan
         try:
-            return float(cell)
+            value = float(cell)
         except ValueError:
             raise ValueError(f"{path}, line {line}: not a number: {cell!r}") from None
+        if not np.isfinite(value):  # a missing marker is an empty cell, never 'nan' or 'inf'
+            raise ValueError(f"{path}, line {line}: not a finite number: {cell!r}")
+        return value
 
     idx = np.asarray(columns)[:, None] + np.arange(3)  # [K, 3]
     values = np.array(
