@@ -11,6 +11,11 @@ TCP targets where the capture gives them, then mapped onto ARMAR-IIIb by
   misses by more);
 * ``optimized_paper_weight``: the same at paper B's weights (lambda = 1);
 * ``one_to_one``, ``jacobian_transpose``: the baselines of paper B;
+* ``optimized_no_resolve``: the operating weight without the re-solve (the objective the PyRoki
+  peer solves);
+* ``peer_pyroki``: PyRoki + jaxls Levenberg-Marquardt on the same Eq. 7 residuals (same arm chain,
+  targets, reference, weights, lambda; limits as PyRoki's limit cost, then clipped), one jitted
+  call per frame; ``peer_ratio`` gives its time and error against ours;
 * ``peer_pytorch_kinematics``: pytorch-kinematics' damped least-squares IK (PseudoInverseIK,
   position only) on the same arm chains, targets, bounds and start (the one-to-one posture).
 
@@ -37,6 +42,7 @@ import platform
 import sys
 import time
 
+
 # Measured on these CPUs (DESIGN.md): the Eigen thread pool slows small fused kernels badly.
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 
@@ -50,6 +56,7 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import jax.numpy as jnp  # noqa: E402
 
 import retarget as rt  # noqa: E402
+
 
 DATA = os.environ.get(
     "JAXMOCAP_SHARED_DATA",
@@ -231,6 +238,117 @@ def peer_pytorch_kinematics(robot, problem, res_one_to_one, reach, active, onlin
     return out
 
 
+_PYROKI = {}
+
+
+def _pyroki_solver():
+    """One jitted PyRoki/jaxls solve for every arm and motion (robot, target, scales are arguments)."""
+    if "solve" in _PYROKI:
+        return _PYROKI["solve"]
+    import jaxls
+    import pyroki as pk
+
+    @jaxls.Cost.factory
+    def tcp_cost(vals, rob, var, target, scale):
+        # the arm URDFs written from retarget's chains end in the link "tcp", the last one
+        return (rob.forward_kinematics(vals[var])[-1, 4:7] - target) * scale
+
+    @jaxls.Cost.factory
+    def posture_cost(vals, var, ref, scale):
+        return (vals[var] - ref) * scale
+
+    @jax.jit
+    def solve(pr, target, ref, start, w_scale, tcp_scale):
+        var = pr.joint_var_cls(0)
+        costs = [tcp_cost(pr, var, target, tcp_scale), posture_cost(var, ref, w_scale),
+                 pk.costs.limit_cost(pr, var, 100.0)]  # fmt: skip
+        prob = jaxls.LeastSquaresProblem(costs, [var]).analyze()
+        sol = prob.solve(jaxls.VarValues.make([var.with_value(start)]), verbose=False,
+                         linear_solver="conjugate_gradient",
+                         termination=jaxls.TerminationConfig(max_iterations=100, cost_tolerance=1e-12,
+                                                             gradient_tolerance=1e-10,
+                                                             parameter_tolerance=1e-10))  # fmt: skip
+        return sol[var]
+
+    _PYROKI["solve"] = solve
+    return solve
+
+
+def _pyroki_arm(robot, a):
+    key = (robot.name, a)
+    if key not in _PYROKI:
+        import tempfile
+
+        import pyroki as pk
+        import yourdfpy
+
+        from kinematics import tree_to_urdf
+
+        arm = robot.arms[a]
+        with tempfile.NamedTemporaryFile("w", suffix=".urdf", delete=False) as f:
+            f.write(tree_to_urdf(arm.chain, name=f"{robot.name}_{arm.name}_arm"))
+        pr = pk.Robot.from_urdf(yourdfpy.URDF.load(f.name, load_meshes=False))
+        os.unlink(f.name)
+        if list(pr.joints.actuated_names) != list(arm.chain.joint_names) or pr.links.names[-1] != "tcp":
+            raise RuntimeError(f"PyRoki chain {pr.joints.actuated_names} / {pr.links.names} != retarget's")
+        _PYROKI[key] = pr
+    return _PYROKI[key]
+
+
+def peer_pyroki(robot, problem, res_one_to_one, reach, active, config, frames: int | None = None) -> dict:
+    """PyRoki (almond-pyroki) + jaxls Levenberg-Marquardt on the same problem as ``optimized``
+    without its re-solve: the same Eq. 7 residuals (TCP position of the same arm chain, posture to
+    the same reference with the same weights and lambda), the joint limits as PyRoki's limit cost
+    (a penalty; the result is clipped into the bounds), started from the same Eq. 2 posture; one
+    jitted solve per frame (vmap of a jaxls solve runs every member to the slowest, DESIGN.md).
+    ``frames``: solve only the first this many frames (metrics over those)."""
+    solve = _pyroki_solver()
+    n_frames = len(problem.timestamps) if frames is None else min(frames, len(problem.timestamps))
+    q_all = np.array(res_one_to_one.q)
+    tcp_err = np.full(res_one_to_one.tcp_error.shape, np.nan)
+    q_peer = q_all.copy()
+    t_solve, compile_s = 0.0, 0.0
+    ref_all = np.clip(np.asarray(problem.reference), np.asarray(robot.tree.lower), np.asarray(robot.tree.upper))
+    for a in active:
+        arm = robot.arms[a]
+        pr = _pyroki_arm(robot, a)
+        n = arm.num_joints
+        tcp_scale = jnp.asarray(np.sqrt(config.tcp_weight) / (np.sqrt(3.0) * 2.0 * float(arm.length)))
+        w_scale = jnp.sqrt(problem.weights[a]) / (np.sqrt(n) * np.pi)
+        idx = list(arm.joint_index)
+        refs = jnp.asarray(ref_all[:, idx])
+        targets = problem.targets[:, a]
+        t0 = time.perf_counter()
+        jax.block_until_ready(solve(pr, targets[0], refs[0], refs[0], w_scale, tcp_scale))
+        compile_s = max(compile_s, time.perf_counter() - t0)
+        qs = []
+        t0 = time.perf_counter()
+        for k in range(n_frames):
+            qs.append(solve(pr, targets[k], refs[k], refs[k], w_scale, tcp_scale))
+        qs = np.asarray(jax.block_until_ready(jnp.stack(qs)))
+        t_solve += time.perf_counter() - t0
+        qs = np.clip(qs, np.asarray(arm.lower), np.asarray(arm.upper))
+        p = np.asarray(jax.vmap(lambda q, s=arm.serial: rt.chain_tcp(s, q))(jnp.asarray(qs)))
+        tcp_err[:n_frames, a] = np.linalg.norm(p - np.asarray(targets[:n_frames]), axis=-1)
+        q_peer[:n_frames, idx] = qs
+    jerr = np.zeros_like(tcp_err)
+    for a in active:
+        idx = list(robot.arms[a].joint_index)
+        meas = problem.measured[idx]
+        jerr[:, a] = np.mean(np.abs(q_peer[:, idx] - ref_all[:, idx])[:, meas], axis=1)
+    sub = slice(0, n_frames)
+    fake = res_one_to_one._replace(tcp_error=np.nan_to_num(tcp_err)[sub], joint_error=jerr[sub])
+    out = metrics(fake, reach[sub], active)
+    per_frame_s = t_solve / max(n_frames, 1)
+    out["frames"] = n_frames
+    out["online_ms_per_frame"] = 1e3 * per_frame_s  # one jitted call per frame and arm, summed over arms
+    out["frames_per_s_batch"] = 1.0 / per_frame_s
+    out["compile_s"] = compile_s
+    out["solver"] = ("pyroki.Robot FK + jaxls LM (conjugate gradient), same Eq. 7 residuals, lambda "
+                     f"{config.tcp_weight:g}, limits as pyroki limit_cost(100), clipped; per-frame jitted calls")
+    return out
+
+
 # ----------------------------------------------------------------------------- ablations
 
 
@@ -257,12 +375,12 @@ def _kkt(robot, problem, res, config) -> np.ndarray:
     return np.stack(out, 1)
 
 
-def ablations(robot, problem, weight: float, repeats: int) -> dict:
+def ablations(robot, problem, weight: float, repeats: int, quick: bool = False) -> dict:
     out = {"bounds": {}, "candidates": {}, "frames": {}}
     base = rt.SolverConfig(tcp_weight=weight, check_reachability=False)
     import dataclasses
 
-    for b in ("project", "active_set", "sin"):
+    for b in ("project", "active_set") if quick else ("project", "active_set", "sin"):
         cfg = dataclasses.replace(base, bounds=b)
         res, first, best = _timed(lambda cfg=cfg: rt.retarget(robot, problem, cfg), repeats)
         kkt = _kkt(robot, problem, res, cfg)
@@ -281,13 +399,13 @@ def ablations(robot, problem, weight: float, repeats: int) -> dict:
                             "kkt_norm_median": float(np.median(kkt)),
                             "steps_mean": float(res.num_steps.mean()), "steps_max": int(res.num_steps.max()),
                             "ms_batch": 1e3 * best}  # fmt: skip
-    for c in ("factored", "vmap", "none"):
+    for c in ("factored", "none") if quick else ("factored", "vmap", "none"):
         cfg = dataclasses.replace(base, candidates=c)
         res, first, best = _timed(lambda cfg=cfg: rt.retarget(robot, problem, cfg), max(1, repeats // 2))
         out["candidates"][c] = {"ms_batch": 1e3 * best, "compile_s": first - best,
                                 "steps_mean": float(res.num_steps.mean()),
                                 "tcp_err_mm_mean": float(1e3 * res.tcp_error.mean())}  # fmt: skip
-    for mode, online in (("vmapped", False), ("scanned", True)):
+    for mode, online in (("vmapped", False),) if quick else (("vmapped", False), ("scanned", True)):
         res, first, best = _timed(lambda o=online: rt.retarget(robot, problem, base, online=o), repeats)
         out["frames"][mode] = {"frames_per_s": len(problem.timestamps) / best,
                                "steps_mean": float(res.num_steps.mean()), "steps_max": int(res.num_steps.max())}
@@ -306,9 +424,12 @@ def plot_figures(robot, motions, weight: float, tolerance: float, sweep: dict, o
     os.makedirs(outdir, exist_ok=True)
     files = []
     cases = [("fig5_marker_data", motions["ue_adl_drinking"], "Vicon (UE-ADL drinking, MMM fit)"),
-             ("fig6_markerless_dof", rt.select_joints(motions["bandai_wave_right_hand"],
+             ("fig6_markerless_dof", rt.select_joints(motions["ue_adl_reaching_forward"],
               ["LSx_joint", "LSz_joint", "LSy_joint", "LEx_joint", "RSx_joint", "RSz_joint", "RSy_joint", "REx_joint"]),
-              "markerless joint set (shoulder 3 + elbow 1 per arm; Bandai wave)")]  # fmt: skip
+              "markerless joint set (shoulder 3 + elbow 1 per arm; UE-ADL reaching forward)"),
+             ("fig6b_markerless_dof_wave", rt.select_joints(motions["bandai_wave_right_hand"],
+              ["LSx_joint", "LSz_joint", "LSy_joint", "LEx_joint", "RSx_joint", "RSz_joint", "RSy_joint", "REx_joint"]),
+              "markerless joint set (shoulder 3 + elbow 1 per arm; Bandai wave, mostly out of reach)")]  # fmt: skip
     cfg = rt.SolverConfig(tcp_weight=weight, tcp_tolerance=tolerance)
     for fname, motion, title in cases:
         problem = rt.retarget_problem(robot, motion)
@@ -323,11 +444,18 @@ def plot_figures(robot, motions, weight: float, tolerance: float, sweep: dict, o
             ax[0].plot(t, res.joint_error.mean(1), color, label=method)
             ax[1].plot(t, 1e3 * res.tcp_error[:, a], color, label=method)
             ax[2].plot(t, np.abs(res.q[:, shoulder] - ref[:, shoulder]).mean(1), color, label=method)
+            if method == "optimized":  # grey: frames whose right-hand target the robot cannot reach
+                out = ~res.reachable[:, a]
+                for axis in ax:
+                    axis.fill_between(t, 0, 1, where=out, color="0.85", transform=axis.get_xaxis_transform(),
+                                      label="unreachable" if axis is ax[1] else None)  # fmt: skip
+        ax[1].legend(fontsize=7)
         ax[0].set(title="mean joint angle error, all active joints", xlabel="t (s)", ylabel="rad")
         ax[1].set(title="right TCP deviation from the target", xlabel="t (s)", ylabel="mm")
         ax[2].set(title="mean joint angle error, right shoulder", xlabel="t (s)", ylabel="rad")
         ax[0].legend()
-        fig.suptitle(f"paper B Fig. {fname[3]} analogue: {title}; ARMAR-IIIb, lambda = {weight:g}")
+        fig.suptitle(f"paper B Fig. {fname[3]} analogue: {title}; ARMAR-IIIb, lambda = {weight:g}, "
+                     f"re-solve above {1e3 * tolerance:g} mm")
         fig.tight_layout()
         path = os.path.join(outdir, f"{fname}.png")
         fig.savefig(path, dpi=110)
@@ -385,6 +513,7 @@ def main(argv=None):
     robot = rt.robot_model("armar3b")
     cfg = rt.SolverConfig(tcp_weight=args.tcp_weight, tcp_tolerance=args.tcp_tolerance)
     cfg_paper = rt.SolverConfig(tcp_weight=1.0)
+    cfg_plain = rt.SolverConfig(tcp_weight=args.tcp_weight)  # the operating weight without the re-solve
     result = {"motions": {}}
     fps, online, compile_s = [], [], []
     for name, motion in motions.items():
@@ -398,14 +527,34 @@ def main(argv=None):
         row["frames_per_s_batch"] = len(problem.timestamps) / best
         row["compile_s"] = first - best
         row["online_ms_per_frame"] = online_ms(robot, motion, cfg, online_frames)
-        row["online_scan_frames_per_s"] = len(problem.timestamps) / _timed(
-            lambda: rt.retarget(robot, problem, cfg, online=True), 1)[2]
+        if not args.quick:
+            row["online_scan_frames_per_s"] = len(problem.timestamps) / _timed(
+                lambda: rt.retarget(robot, problem, cfg, online=True), 1)[2]
         row["optimized"]["steps_mean"] = float(res.num_steps[:, active].mean())
         row["optimized_paper_weight"] = metrics(rt.retarget(robot, problem, cfg_paper), reach, active)
+        plain = rt.retarget(robot, problem, cfg_plain)
+        row["optimized_no_resolve"] = metrics(plain, reach, active)
         one = rt.retarget(robot, problem, cfg, method="one_to_one")
         row["one_to_one"] = metrics(one, reach, active)
-        row["jacobian_transpose"] = metrics(rt.retarget(robot, problem, cfg, method="jacobian_transpose"), reach, active)
-        row["peer_pytorch_kinematics"] = peer_pytorch_kinematics(robot, problem, one, reach, active, online_frames)
+        row["jacobian_transpose"] = metrics(rt.retarget(robot, problem, cfg, method="jacobian_transpose"), reach,
+                                            active)  # fmt: skip
+        row["peer_pyroki"] = peer_pyroki(robot, problem, one, reach, active, cfg_plain, 200 if args.quick else None)
+        row["peer_pytorch_kinematics"] = peer_pytorch_kinematics(robot, problem, one, reach, active,
+                                                                 30 if args.quick else online_frames)  # fmt: skip
+        k = row["peer_pyroki"]["frames"]  # ours on the frames the peer solved
+        same = metrics(plain._replace(tcp_error=plain.tcp_error[:k], joint_error=plain.joint_error[:k]), reach[:k],
+                       active)  # fmt: skip
+        row["optimized_no_resolve_peer_frames"] = same
+        row["peer_ratio"] = {
+            "pyroki_online_ms_over_ours": row["peer_pyroki"]["online_ms_per_frame"] / row["online_ms_per_frame"],
+            "ours_batch_fps_over_pyroki": row["frames_per_s_batch"] / row["peer_pyroki"]["frames_per_s_batch"],
+            "pyroki_tcp_err_mm_mean_over_ours_same_objective":
+                row["peer_pyroki"]["tcp_err_mm_mean"] / max(same["tcp_err_mm_mean"], 1e-9),
+            "pyroki_joint_err_deg_mean_over_ours_same_objective":
+                row["peer_pyroki"]["joint_err_deg_mean"] / max(same["joint_err_deg_mean"], 1e-9),
+            "pytorch_kinematics_online_ms_over_ours":
+                row["peer_pytorch_kinematics"]["online_ms_per_frame"] / row["online_ms_per_frame"],
+        }  # fmt: skip
         points = loaded[name][1]
         if points is not None:  # the same with the measured hands as designated TCP targets
             measured = motion._replace(tcp_targets=rt.tcp_targets_from_points(motion, points))
@@ -426,6 +575,12 @@ def main(argv=None):
     result["frames_per_s_batch"] = float(np.min(fps))
     result["online_ms_per_frame"] = float(np.max(online))
     result["compile_s"] = float(np.max(compile_s))
+    result["peer_pyroki_online_ms_per_frame"] = float(max(r["peer_pyroki"]["online_ms_per_frame"]
+                                                          for r in result["motions"].values()))  # fmt: skip
+    result["peer_ratio_pyroki_online_ms_over_ours"] = result["peer_pyroki_online_ms_per_frame"] / result[
+        "online_ms_per_frame"]
+    result["peer_ratio_ours_batch_fps_over_pyroki"] = result["frames_per_s_batch"] / float(min(
+        r["peer_pyroki"]["frames_per_s_batch"] for r in result["motions"].values()))  # fmt: skip
     result["goals"] = {
         "tcp_err_mm_max<=25": result["optimized_tcp_err_mm_max_worst"] <= 25.0,
         "joint_err_deg_mean<=2": result["optimized_joint_err_deg_mean_worst"] <= 2.0,
@@ -433,10 +588,11 @@ def main(argv=None):
         "online_ms_per_frame<=2": result["online_ms_per_frame"] <= 2.0,
     }
     sweep = {}
-    weights = [0.3, 1.0, 3.0, 10.0, 30.0, 100.0] if not args.quick else [1.0, 3.0, 10.0, 30.0]
+    weights = [0.3, 1.0, 3.0, 10.0, 30.0, 100.0] if not args.quick else [1.0, 3.0, 10.0]
     if args.tcp_weight not in weights:
         weights = sorted(weights + [args.tcp_weight])
-    for name in ("mmm_wave_left01", "ue_adl_drinking", "ezc3d_vicon"):
+    for name in ("mmm_wave_left01", "ue_adl_drinking") if args.quick else ("mmm_wave_left01", "ue_adl_drinking",
+                                                                            "ezc3d_vicon"):  # fmt: skip
         problem = rt.retarget_problem(robot, motions[name])
         active = _active_arms(robot, problem)
         base = rt.retarget(robot, problem, cfg)
@@ -445,11 +601,12 @@ def main(argv=None):
         sweep[name]["operating"] = metrics(base, base.reachable, active)
     result["weight_sweep"] = sweep
     result["ablations_mmm_wave_left01"] = ablations(
-        robot, rt.retarget_problem(robot, motions["mmm_wave_left01"]), args.tcp_weight, repeats)
+        robot, rt.retarget_problem(robot, motions["mmm_wave_left01"]), args.tcp_weight, repeats, args.quick)
     if args.plots:
         result["plots"] = plot_figures(robot, motions, args.tcp_weight, args.tcp_tolerance, sweep, args.plots)
     result["settings"] = {
-        "tcp_weight": args.tcp_weight, "tcp_tolerance_m": args.tcp_tolerance, "paper_tcp_weight": 1.0, "bounds": cfg.bounds,
+        "tcp_weight": args.tcp_weight, "tcp_tolerance_m": args.tcp_tolerance, "paper_tcp_weight": 1.0,
+        "bounds": cfg.bounds,
         "candidates": cfg.candidates, "eps1": cfg.eps1, "eps2": cfg.eps2, "max_steps": cfg.max_steps,
         "unmeasured_weight": cfg.unmeasured_weight, "reach_tolerance_m": cfg.reach_tolerance,
         "joint_error_reference": "sigma-hat projected on the bounds (Eq. 2), measured arm joints",

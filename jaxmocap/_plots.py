@@ -132,3 +132,57 @@ def plot_error_curves(path, curves: dict[str, tuple[np.ndarray, np.ndarray]], ti
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return pathlib.Path(path)
+
+
+def plot_retarget_joints(path, result, arm: int = 1, max_joints: int = 7) -> pathlib.Path:
+    """Paper B Fig. 5 analogue: an arm's joint angles, the human reference mapped into the robot's
+    joint space (dotted, may leave the limits) against the robot's (solid, within them)."""
+    plt = _mpl()
+    idx = [i for i, n in enumerate(result.joint_names) if result.measured[i]]
+    arm_name = result.arm_names[arm]
+    side = [i for i in idx if arm_name.lower()[0] in result.joint_names[i].lower()[:1] or
+            arm_name.lower() in result.joint_names[i].lower()] or idx  # fmt: skip
+    side = side[:max_joints]
+    t = np.asarray(result.timestamps) - float(result.timestamps[0])
+    cols = min(4, len(side))
+    rows = int(np.ceil(len(side) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.6 * rows), squeeze=False, sharex=True)
+    for k, j in enumerate(side):
+        ax = axes[k // cols, k % cols]
+        ax.plot(t, np.degrees(result.reference[:, j]), "k:", label="human (MMM, mapped)")
+        ax.plot(t, np.degrees(result.q[:, j]), "C0-", label="robot")
+        ax.set_title(result.joint_names[j], fontsize=9)
+        ax.set_ylabel("deg")
+    for k in range(len(side), rows * cols):
+        axes[k // cols, k % cols].axis("off")
+    axes[0, 0].legend(fontsize=7)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return pathlib.Path(path)
+
+
+def plot_retarget_errors(path, result) -> pathlib.Path:
+    """Paper B Fig. 6 analogue: TCP position error and mean joint-angle error per frame and arm."""
+    plt = _mpl()
+    t = np.asarray(result.timestamps) - float(result.timestamps[0])
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.4))
+    for a, name in enumerate(result.arm_names):
+        axes[0].plot(t, 1000 * result.tcp_error[:, a], label=name)
+        axes[1].plot(t, np.degrees(result.joint_error[:, a]), label=name)
+        bad = ~np.asarray(result.reachable[:, a])
+        if bad.any():
+            axes[0].plot(t[bad], 1000 * result.tcp_error[bad, a], "x", color="r", ms=4)
+    axes[0].set_ylabel("TCP error [mm]")
+    axes[1].set_ylabel("mean joint error [deg]")
+    for ax in axes:
+        ax.set_xlabel("time [s]")
+        ax.legend(fontsize=8)
+    axes[0].set_title(f"{result.method}: TCP vs designated target (x: unreachable)", fontsize=9)
+    axes[1].set_title("robot joints vs the human's (clipped to the limits)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return pathlib.Path(path)

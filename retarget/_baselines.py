@@ -22,6 +22,7 @@ from jaxtyping import Array, Float
 from ._chain import chain_tcp_jacobian
 from ._solve import ArmFrame, ArmKinematics, ArmSolution, SolverConfig, _arm_residuals, arm_tcp, reachable
 
+
 JT_MAX_STEPS = 500
 """Iteration cap of the Jacobian-transpose baseline."""
 JT_TOLERANCE = 1e-4

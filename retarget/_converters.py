@@ -51,7 +51,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Float
 
 from kinematics import (
     MMM_JOINT_GROUPS,
@@ -67,6 +67,7 @@ from kinematics import (
 from ._decompose import group_angles
 from ._mmm_motion import MMMModel, MMMMotion, root_rotation_rpy, root_transforms, validate_mmm_motion
 from ._solve import bounded_least_squares
+
 
 TRACKER_TO_MMM_AXES = np.array([[-1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, -1.0, 0.0]])
 """C: tracker body-frame coordinates (x left, y down, z back) -> MMM axes (x right, y fwd, z up)."""
@@ -582,7 +583,13 @@ def markers_to_mmm(
             the map must be present (carried from a static trial where needed).
         marker_map: shipped name, JSON path or dict with ``markers`` (marker -> MMM frame),
             ``centres`` (MMM joint frame -> ``{"mean": [markers]}``), ``fit_joints``, and
-            ``shoulder`` (side -> marker anchoring the shoulder joint in the first pass).
+            ``shoulder`` (side -> marker anchoring the shoulder joint in the first pass), and
+            optionally ``directions``: ``{"frame", "from", "to", "axis"}`` entries saying that
+            the vector from marker ``from`` to marker ``to`` (each a name or a list whose mean
+            is taken) lies along ``axis`` of the MMM ``frame``. A segment's rotation about an
+            axis is only observable in the first pass through a direction not along that axis
+            (e.g. the hand's flexion through wrist centre -> knuckle centre, not the knuckle
+            line, which is the flexion axis).
         height: MMM body height (m); default from the forearm length (elbow to wrist centre).
         arm_points: optional measured (shoulder, elbow, hand) [T, 3, 3] per side: the measured
             hands become the designated TCP targets (default: the fitted model's hand TCPs, i.e.
@@ -628,7 +635,10 @@ def markers_to_mmm(
     for side, spec in shoulder.items():
         if side not in _SIDES:
             raise ValueError(f"{src}: shoulder keys must be 'left' or 'right', got {side!r}")
-        marker, off = (spec, np.zeros(3)) if isinstance(spec, str) else (spec["marker"], np.asarray(spec.get("offset", [0, 0, 0]), float))
+        if isinstance(spec, str):
+            marker, off = spec, np.zeros(3)
+        else:
+            marker, off = spec["marker"], np.asarray(spec.get("offset", [0, 0, 0]), float)
         c_frames.append(_MMM_ARM[side][0])
         # the landmark minus its offset from the joint centre (world axes, subject upright)
         c_obs.append(pos[:, _marker_columns(names, [marker], f"{src}: shoulder")[0]] - off)
@@ -639,8 +649,13 @@ def markers_to_mmm(
         where = f"{src}: directions[{k}]"
         if not isinstance(spec, Mapping) or not {"frame", "from", "to", "axis"} <= set(spec):
             raise ValueError(f"{where} needs 'frame', 'from', 'to' and 'axis'")
-        a_, b_ = _marker_columns(names, [spec["from"], spec["to"]], where)
-        v = pos[:, b_] - pos[:, a_]
+        ends = []
+        for key in ("from", "to"):  # a marker, or a list of markers (their mean, e.g. a joint centre)
+            members = [spec[key]] if isinstance(spec[key], str) else list(spec[key])
+            if not members or not all(isinstance(m, str) for m in members):
+                raise ValueError(f"{where}.{key} must be a marker name or a non-empty list of marker names")
+            ends.append(pos[:, _marker_columns(names, members, f"{where}.{key}")].mean(axis=1))
+        v = ends[1] - ends[0]
         d_obs.append(v / np.linalg.norm(v, axis=-1, keepdims=True))
         ax = np.asarray(spec["axis"], dtype=np.float64)
         if ax.shape != (3,) or np.linalg.norm(ax) == 0:
@@ -699,8 +714,8 @@ def markers_to_mmm(
     for _ in range(int(rounds)):
         loc = np.asarray(_calibrate_jit(tree, frames, fidx, jidx, xs, y))
         offsets = jnp.asarray(np.nanmean(loc, axis=0), dtype)
-        xs, rs = _fit_sequence_jit(tree, frames, fidx, offsets, y, w_on, cidx, cy, cw2, didx, daxis, dy, dw, jidx, lower,
-                                   upper, xs[0], jnp.asarray(1e-3, dtype), jnp.asarray(1e-3, dtype))  # fmt: skip
+        xs, rs = _fit_sequence_jit(tree, frames, fidx, offsets, y, w_on, cidx, cy, cw2, didx, daxis, dy, dw, jidx,
+                                   lower, upper, xs[0], jnp.asarray(1e-3, dtype), jnp.asarray(1e-3, dtype))  # fmt: skip
     xs = np.asarray(xs)
     rm = np.asarray(rs)[:, : 3 * len(m_names)].reshape(n, -1, 3)
     seen = np.all(np.isfinite(pos[:, m_cols]), axis=-1)

@@ -29,6 +29,7 @@ from jaxtyping import Array, ArrayLike, Float
 
 from kinematics import rotation_about_axis, safe_arccos
 
+
 PERPENDICULAR_TOLERANCE = 1e-6
 """|cos| allowed between consecutive axes of a three-joint group (they must be perpendicular)."""
 

@@ -79,6 +79,7 @@ from kinematics import (
 from ._chain import SerialChain
 from ._decompose import _split3, check_group_axes, pad_group
 
+
 _TOP_KEYS = {"name", "robot", "description", "model", "urdf", "mmm_to_robot_axes", "joints",
              "rotations", "fixed", "arms", "notes"}  # fmt: skip
 _LINEAR_KEYS = {"robot", "mmm", "sign", "offset", "note"}
@@ -265,7 +266,8 @@ def joint_map_from_dict(d: Mapping[str, Any], *, source: str = "<dict>") -> Join
             owners[j] = what
     return JointMap(
         name=_name(d["name"], f"{source}: name"), robot=str(d.get("robot", d["name"])), model=model,
-        urdf=urdf, mmm_to_robot_axes=tuple(tuple(float(v) for v in row) for row in axes), linear=tuple(linear), rotations=tuple(rotations),
+        urdf=urdf, mmm_to_robot_axes=tuple(tuple(float(v) for v in row) for row in axes), linear=tuple(linear),
+        rotations=tuple(rotations),
         fixed=fixed, arms=tuple(arms), description=str(d.get("description", "")), source=source,
     )  # fmt: skip
 
@@ -472,7 +474,14 @@ def robot_model(
         if jm.model == "armar3b":
             tree = armar3b(dtype).tree
         elif jm.urdf is not None:
-            tree = tree_from_urdf(jm.urdf, dtype=dtype or (jnp.float64 if jax.config.read("jax_enable_x64") else jnp.float32))
+            if not pathlib.Path(jm.urdf).is_file():
+                raise FileNotFoundError(
+                    f"{src}: the map's URDF {jm.urdf!r} does not exist; pass the robot's tree "
+                    "(robot_model(map, tree_from_urdf(path))) or retarget.to_robot(motion, robot=<urdf path>, "
+                    "joint_map=map)"
+                )
+            tree = tree_from_urdf(jm.urdf, dtype=dtype or (jnp.float64 if jax.config.read("jax_enable_x64")
+                                                           else jnp.float32))  # fmt: skip
         else:
             raise ValueError(f"{src}: no robot model; pass tree=")
     mmm = mmm_model(1.0, dtype=tree.origins.dtype)

@@ -74,6 +74,7 @@ from ._xml import (
     text,
 )
 
+
 MM_PER_M = 1000.0
 """Millimetres per metre: positions in MMM files are mm, an :class:`MMMMotion` holds metres
 (converted on the decimal text, exactly: "914.742" mm is float("0.914742") m)."""

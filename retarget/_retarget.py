@@ -37,14 +37,24 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float
 
-from kinematics import KinematicTree, frame_poses, frame_positions, mmm_model
+from kinematics import KinematicTree, frame_poses, mmm_model
 
 from ._baselines import jacobian_transpose_arm, one_to_one_arm
-from ._joint_map import RobotModel, map_configuration, measured_joints, mmm_frames_needed
 from ._converters import reduced_tree
+from ._joint_map import RobotModel, map_configuration, measured_joints, mmm_frames_needed
 from ._mmm_motion import MMMMotion, root_transforms, validate_mmm_motion
-from ._solve import ArmFrame, ArmKinematics, ArmSolution, SolverConfig, arm_tcp, escalate, solve_arm, solve_arms
-from ._solve import _pure_position as _pure_position_error
+from ._solve import (
+    ArmFrame,
+    ArmKinematics,
+    ArmSolution,
+    SolverConfig,
+    _pure_position as _pure_position_error,
+    arm_tcp,
+    escalate,
+    solve_arm,
+    solve_arms,
+)
+
 
 METHODS = ("optimized", "one_to_one", "jacobian_transpose")
 """Retargeting methods: paper B's optimisation and the two baselines it compares against."""
@@ -211,9 +221,13 @@ def retarget_problem(
         if arm.target in m.tcp_targets:
             given[:, a] = m.tcp_targets[arm.target]
     zero, l_human = _mmm_zero(robot, tree)
-    ref, targets = _frame_problems(robot, tree, jnp.asarray(l_human, dtype), zero,
-                                   jnp.asarray(q_mmm, dtype),
-                                   jnp.asarray(root, dtype), jnp.asarray(given, dtype))  # fmt: skip
+    refs, tgts = [], []
+    for part, rows in _row_chunks(np.arange(n_frames)):  # fixed-size chunks: one compilation
+        r, t = _frame_problems(robot, tree, jnp.asarray(l_human, dtype), zero, jnp.asarray(q_mmm[rows], dtype),
+                               jnp.asarray(root[rows], dtype), jnp.asarray(given[rows], dtype))  # fmt: skip
+        refs.append(r[: len(part)])
+        tgts.append(t[: len(part)])
+    ref, targets = jnp.concatenate(refs), jnp.concatenate(tgts)
     measured = measured_joints(robot, m.joint_names)
     weights = jnp.asarray(np.stack([np.where(measured[list(arm.joint_index)], 1.0, unmeasured_weight)
                                     for arm in robot.arms]), dtype)  # fmt: skip
@@ -245,12 +259,29 @@ def _solve_frame(method: str, config: SolverConfig, kins, idx, weights, ref, pre
     return solve_arms(config, kins, frames, warm, _arm_solver(method))
 
 
+BATCH_CHUNK = 256
+"""Frames per compiled batch solve: every motion is solved in chunks of this many frames (the last
+padded by repeating its final frame), so one compilation serves motions of any length."""
+
+
 @eqx.filter_jit
-def _solve_batch(method, config, kins, idx, weights, reference, targets):
-    prev = jnp.concatenate([reference[:1], reference[:-1]], axis=0)
+def _solve_chunk(method, config, kins, idx, weights, reference, prev, targets):
     return jax.vmap(lambda r, p, t: _solve_frame(method, config, kins, idx, weights, r, p, t))(
         reference, prev, targets
     )
+
+
+def _solve_batch(method, config, kins, idx, weights, reference, targets, chunk: int = BATCH_CHUNK):
+    """All frames at once (vmap), in fixed-size chunks; delta of Eq. 3 from the previous frame."""
+    n = reference.shape[0]
+    prev = jnp.concatenate([reference[:1], reference[:-1]], axis=0)
+    size = min(chunk, _bucket(n))
+    total = -(-n // size) * size
+    pad = np.concatenate([np.arange(n), np.full(total - n, n - 1)])
+    ref_p, prev_p, tg_p = reference[pad], prev[pad], targets[pad]
+    parts = [_solve_chunk(method, config, kins, idx, weights, ref_p[k:k + size], prev_p[k:k + size],
+                          tg_p[k:k + size]) for k in range(0, total, size)]  # fmt: skip
+    return jax.tree.map(lambda *x: jnp.concatenate(x, axis=0)[:n], *parts)
 
 
 @eqx.filter_jit
@@ -338,28 +369,26 @@ def retarget(
         err = np.asarray(sols.tcp_error).copy()
         for a, kin in enumerate(kins):
             need = np.flatnonzero(err[:, a] > config.tcp_tolerance)
-            if len(need):
-                rows = np.concatenate([need, np.full(_bucket(len(need)) - len(need), need[-1])])
-                i = jnp.asarray(idx[a])
+            i = jnp.asarray(idx[a])
+            for part, rows in _row_chunks(need):
                 out = _escalate_batch(config, kin, problem.reference[rows][:, i],
                                       problem.targets[rows, a], problem.weights[a], sols.q[rows, a],
                                       sols.num_steps[rows, a])  # fmt: skip
-                k = len(need)
-                q[need, a] = np.asarray(out[0])[:k]
-                steps[need, a] = np.asarray(out[1])[:k]
-                tcp[need, a] = np.asarray(out[2])[:k]
-                err[need, a] = np.asarray(out[3])[:k]
+                k = len(part)
+                q[part, a] = np.asarray(out[0])[:k]
+                steps[part, a] = np.asarray(out[1])[:k]
+                tcp[part, a] = np.asarray(out[2])[:k]
+                err[part, a] = np.asarray(out[3])[:k]
         sols = sols._replace(q=jnp.asarray(q), num_steps=jnp.asarray(steps), tcp=jnp.asarray(tcp),
-                             tcp_error=jnp.asarray(err), reachable=jnp.asarray(err <= config.reach_tolerance))  # fmt: skip
+                             tcp_error=jnp.asarray(err),
+                             reachable=jnp.asarray(err <= config.reach_tolerance))  # fmt: skip
     if config.check_reachability:
         reach = np.asarray(sols.reachable).copy()
         for a, kin in enumerate(kins):
             need = np.flatnonzero(~reach[:, a])
-            if len(need):
-                pad = _bucket(len(need))
-                rows = np.concatenate([need, np.full(pad - len(need), need[-1])])
+            for part, rows in _row_chunks(need):
                 ok = _reach_batch(config, kin, problem.targets[rows, a], sols.q[rows, a])
-                reach[need, a] = np.asarray(ok)[: len(need)]
+                reach[part, a] = np.asarray(ok)[: len(part)]
         sols = sols._replace(reachable=jnp.asarray(reach))
     return _assemble(robot, problem, sols, method)
 
@@ -367,6 +396,16 @@ def retarget(
 def _bucket(n: int) -> int:
     """Padded batch size (powers of two from 8) so that compiled solves are reused."""
     return max(8, 1 << (int(n) - 1).bit_length())
+
+
+def _row_chunks(rows: np.ndarray, chunk: int = BATCH_CHUNK):
+    """(rows of the chunk, the same padded to a bucket size) for fixed-shape batches of ``rows``."""
+    if len(rows) == 0:
+        return
+    size = min(chunk, _bucket(len(rows)))
+    for k in range(0, len(rows), size):
+        part = rows[k:k + size]
+        yield part, np.concatenate([part, np.full(size - len(part), part[-1])])
 
 
 @eqx.filter_jit
@@ -410,11 +449,7 @@ class _OnlineState(NamedTuple):
 
 
 @eqx.filter_jit
-def _online_step(robot, mmm_tree, l_human, zero_poses, config, weights, state, src, cols, angles, root,
-                 given):  # fmt: skip
-    q_mmm = jnp.zeros(mmm_tree.num_joints, angles.dtype).at[cols].set(angles[src])
-    root = jnp.eye(4, dtype=angles.dtype) if root is None else root
-    given = jnp.full((len(robot.arms), 3), jnp.nan, angles.dtype) if given is None else given
+def _online_step(robot, mmm_tree, l_human, zero_poses, config, weights, state, q_mmm, root, given):
     ref, targets = _frame_problem(robot, mmm_tree, l_human, zero_poses, q_mmm, root, given)
     kins = arm_kinematics(robot)
     idx = tuple(a.joint_index for a in robot.arms)
@@ -453,9 +488,10 @@ class OnlineRetargeter:
         mmm_configurations(probe, full)  # raises on unknown names
         self.joint_names = tuple(joint_names)
         kept = set(self.mmm_tree.joint_names)
+        # the motion's joints are scattered into the mapping tree's configuration outside the jitted
+        # step, so that one compilation serves every joint set (and body height)
         self._src = np.array([k for k, n in enumerate(self.joint_names) if n in kept], dtype=int)
-        self._cols = jnp.asarray([self.mmm_tree.joint_index(self.joint_names[k]) for k in self._src], dtype=jnp.int32)
-        self._src_j = jnp.asarray(self._src, dtype=jnp.int32)
+        self._cols = np.array([self.mmm_tree.joint_index(self.joint_names[k]) for k in self._src], dtype=int)
         measured = measured_joints(robot, self.joint_names)
         self.measured = measured
         self._weights = jnp.asarray(np.stack([np.where(measured[list(a.joint_index)], 1.0, config.unmeasured_weight)
@@ -486,13 +522,16 @@ class OnlineRetargeter:
         a = np.asarray(angles, dtype=self._dtype)
         if a.shape != (len(self.joint_names),):
             raise ValueError(f"angles must have shape ({len(self.joint_names)},), got {a.shape}")
-        root = None if root_pose is None else np.asarray(root_pose, dtype=self._dtype)
-        if root is not None and root.shape != (4, 4):
+        root = np.eye(4, dtype=self._dtype) if root_pose is None else np.asarray(root_pose, dtype=self._dtype)
+        if root.shape != (4, 4):
             raise ValueError(f"root_pose must be a 4x4 transform, got shape {root.shape}")
-        given = None if tcp_targets is None else np.asarray(tcp_targets, dtype=self._dtype)
-        if given is not None and given.shape != (len(self.robot.arms), 3):
-            raise ValueError(f"tcp_targets must have shape ({len(self.robot.arms)}, 3), got {given.shape}")
+        n_arms = len(self.robot.arms)
+        given = (np.full((n_arms, 3), np.nan, self._dtype) if tcp_targets is None
+                 else np.asarray(tcp_targets, dtype=self._dtype))  # fmt: skip
+        if given.shape != (n_arms, 3):
+            raise ValueError(f"tcp_targets must have shape ({n_arms}, 3), got {given.shape}")
+        q_mmm = np.zeros(self.mmm_tree.num_joints, self._dtype)
+        q_mmm[self._cols] = a[self._src]
         self._state, out = _online_step(self.robot, self.mmm_tree, self._l_human, self._zero, self.config,
-                                        self._weights, self._state, self._src_j, self._cols, a, root,
-                                        given)  # fmt: skip
+                                        self._weights, self._state, q_mmm, root, given)  # fmt: skip
         return out

@@ -36,12 +36,11 @@ retargeting scans over them (``retarget._retarget``).
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
-
-import dataclasses
-import itertools
 
 import equinox as eqx
 import jax
@@ -51,8 +50,8 @@ import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
 from ._chain import SerialChain, chain_tcp, grid_tcps
-
 from ._similarity import residuals, similarity
+
 
 BOUND_METHODS = ("project", "active_set", "sin")
 CANDIDATE_METHODS = ("factored", "vmap", "none")

@@ -28,6 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+
 MAGIC = b"MMMF"
 _HEADER = struct.Struct("<4sIdH")
 MAX_VALUES = (65507 - _HEADER.size) // 8

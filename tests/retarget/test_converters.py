@@ -8,7 +8,6 @@ the MMM model at known poses (the fit must recover the poses).
 
 import functools
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -148,16 +147,22 @@ def test_markers_to_mmm_recovers_synthetic_poses():
             names.append(name)
             positions.append(place(f, rng.normal(scale=0.04, size=3)))
     d = rng.normal(scale=0.03, size=3)
+    # the styloids straddle the wrist centre (the RWx_joint origin, this far down the forearm)
+    wrist = float(np.linalg.norm(at["RWx_joint"][0, :3, 3] - at["REz_joint"][0, :3, 3]))
     names += ["epic_l", "epic_m", "styl_r", "styl_u", "knuck_i", "knuck_l", "acromion"]
     positions += [place("REx_joint", d), place("REx_joint", -d),
-                  place("REz_joint", [0, 0.03, -0.26]), place("REz_joint", [0, -0.03, -0.26]),
+                  place("REz_joint", [0, 0.03, -wrist]), place("REz_joint", [0, -0.03, -wrist]),
                   place("RWy_joint", [0.01, 0.04, -0.08]), place("RWy_joint", [0.01, -0.04, -0.08]),
                   at["RSx_joint"][:, :3, 3] + shift + [0, 0, 0.04]]  # fmt: skip
     rec = _Markers(names, np.stack(positions, 1), 100.0)
     mmap = {"name": "synthetic", "fit_joints": fit, "markers": markers,
             "centres": {"REx_joint": {"mean": ["epic_l", "epic_m"]}, "RWx_joint": {"mean": ["styl_r", "styl_u"]}},
             "directions": [{"frame": "REz_joint", "from": "styl_u", "to": "styl_r", "axis": [0, 1, 0]},
-                           {"frame": "RWy_joint", "from": "knuck_l", "to": "knuck_i", "axis": [0, 1, 0]}],
+                           {"frame": "RWy_joint", "from": "knuck_l", "to": "knuck_i", "axis": [0, 1, 0]},
+                           # the knuckle line is the flexion axis: the hand's long axis (wrist
+                           # centre -> knuckle centre) is what makes the flexion observable
+                           {"frame": "RWy_joint", "from": ["styl_r", "styl_u"], "to": ["knuck_i", "knuck_l"],
+                            "axis": [0.01, 0, -0.08]}],
             "shoulder": {"right": {"marker": "acromion", "offset": [0, 0, 0.04]}}}  # fmt: skip
     res = markers_to_mmm(rec, mmap, height=height)
     assert res.residual_rms.max() < 1e-3

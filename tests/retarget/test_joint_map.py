@@ -15,7 +15,14 @@ import numpy as np
 import pytest
 
 from kinematics import forward_kinematics, frame_poses, mmm_model
-from retarget import joint_map_from_dict, list_joint_maps, load_joint_map, map_configuration, measured_joints, robot_model
+from retarget import (
+    joint_map_from_dict,
+    list_joint_maps,
+    load_joint_map,
+    map_configuration,
+    measured_joints,
+    robot_model,
+)
 from retarget._joint_map import _joint_map_dir
 from retarget._retarget import mapping_tree
 

@@ -29,6 +29,7 @@ from retarget import (
     write_mmm,
 )
 
+
 WAVE = "wave_left01.xml"
 WALK = "walking_medium01_motion395.xml"
 

@@ -7,14 +7,12 @@ the lax.scan and the per-frame OnlineRetargeter paths.
 
 import functools
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from kinematics import forward_kinematics, frame_poses, mmm_model
 from retarget import (
-    MMMMotion,
     OnlineRetargeter,
     SolverConfig,
     read_mmm,
@@ -23,6 +21,7 @@ from retarget import (
     robot_model,
     root_transforms,
 )
+
 
 FRAMES = 24  # one shape for every compiled solve in this file
 
@@ -82,7 +81,8 @@ def test_targets_follow_the_documented_formula(wave, problem):
         base = rp[robot.tree.frame_index(arm.base_frame)]
         for t in range(FRAMES):
             rr = root[t, :3, :3]
-            v = z[mm.tree.frame_index(body), :3, :3] @ (rr @ p[t, 2, :3, :3]).T @ (rr @ (p[t, 1, :3, 3] - p[t, 0, :3, 3]))
+            hand = rr @ (p[t, 1, :3, 3] - p[t, 0, :3, 3])
+            v = z[mm.tree.frame_index(body), :3, :3] @ (rr @ p[t, 2, :3, :3]).T @ hand
             expect = base[:3, :3].T @ (f["shoulder"] - base[:3, 3]) + (l_r / l_h) * base[:3, :3].T @ v
             np.testing.assert_allclose(np.asarray(problem.targets[t, a]), expect, atol=1e-12)
 
@@ -160,3 +160,17 @@ def test_tracker_joint_set_leaves_unmeasured_joints_near_neutral(wave):
     assert np.allclose(np.asarray(prob.weights[0]), [1, 1, 1, 1, 0.1, 0.1, 0.1])
     res = retarget(robot, prob, SolverConfig(tcp_weight=3.0))
     assert np.all(np.isfinite(res.q))
+
+
+def test_to_robot_is_retarget_of_the_motion(wave, problem):
+    """The user-facing entry point gives the same trajectory and errors as the solve it wraps."""
+    from retarget import to_robot
+
+    robot = armar()
+    cfg = SolverConfig(tcp_weight=3.0)
+    ref = retarget(robot, problem, cfg)
+    res = to_robot(wave, robot, config=cfg)
+    np.testing.assert_allclose(res.q, ref.q, atol=1e-12)
+    np.testing.assert_allclose(res.tcp_error, ref.tcp_error, atol=1e-12)
+    np.testing.assert_array_equal(res.reachable, ref.reachable)
+    assert res.joint_names == robot.joint_names and res.q.shape == (FRAMES, robot.num_joints)

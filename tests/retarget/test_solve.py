@@ -94,7 +94,8 @@ def _fd_gradient(arm, kin, fr, q, h=1e-6):
     ref = np.clip(np.asarray(fr.reference), np.asarray(kin.lower), np.asarray(kin.upper))
 
     def s_prime(x):
-        return 2 - _eq1(x, ref, _tree_tcp(arm, x), np.asarray(fr.target), float(kin.length), np.asarray(fr.weights), 1.0)
+        tcp = _tree_tcp(arm, x)
+        return 2 - _eq1(x, ref, tcp, np.asarray(fr.target), float(kin.length), np.asarray(fr.weights), 1.0)
 
     g = np.zeros_like(q)
     for i in range(len(q)):
@@ -150,7 +151,7 @@ def test_zero_joint_weight_meets_reachable_target():
     arm, kin = robot.arms[0], kins[0]
     lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
     frames = []
-    for _ in range(4):
+    for _ in range(6):  # the batch size of the KKT tests: their compiled solve is reused
         qt = rng.uniform(lo, hi)
         target = _tree_tcp(arm, qt)
         ref = np.clip(qt + rng.uniform(-0.3, 0.3, 7), lo, hi)  # the human posture near a solution
