@@ -201,10 +201,20 @@ def joint_map_from_dict(d: Mapping[str, Any], *, source: str = "<dict>") -> Join
         urdf = _name(urdf, f"{source}: urdf")
         if not os.path.isabs(urdf) and source not in ("<dict>", ""):
             urdf = str(pathlib.Path(source).parent / urdf)
-    axes = np.asarray(d.get("mmm_to_robot_axes", np.eye(3)), dtype=np.float64)
+    axes_raw = d.get("mmm_to_robot_axes", np.eye(3).tolist())
+    ok = isinstance(axes_raw, (list, tuple)) and len(axes_raw) == 3 and all(
+        isinstance(row, (list, tuple)) and len(row) == 3 and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in row)
+        for row in axes_raw)  # fmt: skip
+    if not ok:
+        raise ValueError(f"{source}: mmm_to_robot_axes must be a 3x3 list of finite numbers, got {axes_raw!r}")
+    axes = np.asarray(axes_raw, dtype=np.float64)
     if axes.shape != (3, 3) or not np.allclose(axes @ axes.T, np.eye(3), atol=1e-9) \
             or np.linalg.det(axes) < 0:  # fmt: skip
         raise ValueError(f"{source}: mmm_to_robot_axes must be a 3x3 rotation matrix, got {axes.tolist()}")
+    for key in ("joints", "rotations"):
+        if not isinstance(d.get(key, []), (list, tuple)):
+            raise ValueError(f"{source}: {key} must be a list of objects, got {d[key]!r}")
     linear = []
     for k, e in enumerate(d.get("joints", [])):
         where = f"{source}: joints[{k}]"
@@ -292,6 +302,10 @@ def load_joint_map(name_or_path: str | os.PathLike) -> JointMap:
         d = json.loads(path.read_text(encoding="utf-8"))
     except json.JSONDecodeError as err:
         raise ValueError(f"{path}: not valid JSON ({err})") from None
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path}: not a UTF-8 text file ({err.reason} at byte {err.start})") from None
+    except IsADirectoryError:
+        raise ValueError(f"{path}: is a folder, not a joint-map JSON file") from None
     return joint_map_from_dict(d, source=str(path))
 
 

@@ -293,9 +293,9 @@ CASES = [
     Case("jointmap-unknown-mmm-joint", "jointmap-robot",
          _jm(_set(("joints", 0, "mmm"), "LEq_joint")), ValueError, "LEq_joint"),
     Case("jointmap-axes-object", "jointmap", _jm(_set(("mmm_to_robot_axes",), {"a": 1})), ValueError,
-         "mmm_to_robot_axes"),
-    Case("jointmap-joints-number", "jointmap", _jm(_set(("joints",), 1)), ValueError, "joints"),
-    Case("jointmap-binary", "jointmap", lambda tmp: b"\xff\xfe{\x00", ValueError, ""),
+         "mmm_to_robot_axes must be a 3x3 list"),
+    Case("jointmap-joints-number", "jointmap", _jm(_set(("joints",), 1)), ValueError, "joints must be a list"),
+    Case("jointmap-binary", "jointmap", lambda tmp: b"\xff\xfe{\x00", ValueError, "not a UTF-8 text file"),
     # ---------------------------------------------------------------- recording folders
     Case("rec-missing", "rec", lambda tmp: MISSING, FileNotFoundError, "recording folder not found"),
     Case("rec-no-calib", "rec", lambda tmp: (_recording(tmp) / "calib.yaml").unlink() or tmp / "rec",
@@ -391,11 +391,7 @@ READERS: dict[str, tuple[str, Callable]] = {
 
 # Inputs the retarget package (not ours to edit) does not yet reject cleanly: reported, strict
 # xfail so that the marker has to go when they are fixed.
-RETARGET_OPEN = {
-    "jointmap-axes-object": "joint_map_from_dict: TypeError from np.asarray(mmm_to_robot_axes)",
-    "jointmap-joints-number": "joint_map_from_dict: TypeError 'int' object is not iterable",
-    "jointmap-binary": "load_joint_map: UnicodeDecodeError without the path",
-}
+RETARGET_OPEN: dict[str, str] = {}  # all fixed
 
 
 def raise_from_reader(reader: str, path: pathlib.Path):

@@ -116,8 +116,6 @@ def run_reader(reader: str, data: bytes, tmp: pathlib.Path) -> None:
 @FUZZ
 @given(data=st.binary(max_size=3000))
 def test_random_bytes(reader, data, tmp_path):
-    if reader == "jointmap":
-        pytest.xfail("load_joint_map: UnicodeDecodeError without the path on non-UTF-8 bytes (retarget)")
     run_reader(reader, data, tmp_path)
 
 
@@ -179,10 +177,6 @@ _JM_PATHS = list(_paths(_JM))
 _VALUES = [None, 1, -1, 0.5, float("nan"), float("inf"), "x", "", [], [1, 2], {}, {"a": 1}, True]
 
 
-@pytest.mark.xfail(raises=(TypeError, AssertionError), strict=False,
-                   reason="joint_map_from_dict: TypeError on a non-list 'joints'/'rotations' or a "
-                          "non-numeric 'mmm_to_robot_axes', and NumPy's ValueError without the "
-                          "source for a ragged 'mmm_to_robot_axes' (retarget, reported)")
 @FUZZ
 @given(path=st.sampled_from(_JM_PATHS), value=st.sampled_from(_VALUES))
 def test_joint_map_wrong_types(path, value):
