@@ -82,6 +82,22 @@ def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
     }
 
 
+def _retarget_stage(out: pathlib.Path, res) -> dict:
+    """The tracked arms -> MMM (hands as TCP targets) -> ARMAR-IIIb, with figures and video."""
+    import retarget
+
+    from ._retarget_command import write_retarget_outputs
+
+    motion = retarget.tracker_to_mmm(res.arm_angles, res.fps, points=res.joints, name="demo_wave")
+    robot = retarget.robot_model("armar3b")
+    result = retarget.to_robot(motion, robot)
+    stage = out / "robot"
+    stage.mkdir(exist_ok=True)
+    summary = write_retarget_outputs(stage, motion, result, robot, rate=100.0)
+    (stage / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
 def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) -> int:
     from . import _plots
     from ._capture import track
@@ -113,6 +129,10 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
     summary["tracking"] = {k: v for k, v in errors.items() if not k.endswith("per_frame")}
     summary["tracking"]["frames"] = int(rec.num_frames)
     summary["tracking"]["frames_per_s_incl_compile"] = rec.num_frames / timings["track_s"]
+    # the run rate without compilation: the same compiled chunks once more
+    t0 = time.perf_counter()
+    track(rec, key=jr.key(seed + 1))
+    summary["tracking"]["frames_per_s"] = rec.num_frames / (time.perf_counter() - t0)
 
     # 3. figures and videos
     figs = out / "figures"
@@ -132,10 +152,23 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
          "right arm": (res.distance_error[:, 1] * 1000, res.edge_error[:, 1])},
         title="distance and edge error of the estimate per frame")  # fmt: skip
 
-    # 4. a reaching DMP learned from the tracked right hand, sent to a new goal
+    # 4. through the MMM onto ARMAR-IIIb (paper B)
+    t0 = time.perf_counter()
+    summary["retarget"] = _retarget_stage(out, res)
+    timings["retarget_s"] = time.perf_counter() - t0
+
+    # 5. a reaching DMP learned from the tracked right hand, sent to a new goal
     t0 = time.perf_counter()
     summary["dmp"] = _dmp_stage(out, figs, res)
     timings["dmp_s"] = time.perf_counter() - t0
+
+    # the headline numbers, at the top level
+    tr, rt, dm = summary["tracking"], summary["retarget"], summary["dmp"]
+    summary.update({
+        "frames": tr["frames"], "elbow_err_mm_mean": tr["elbow_err_mm_mean"], "hand_err_mm_mean": tr["hand_err_mm_mean"],
+        "tracking_fps": tr["frames_per_s"], "tcp_err_mm_max": rt["tcp_err_mm_max"],
+        "joint_err_deg_mean": rt["joint_err_deg_mean"], "dmp_goal_err_mm": dm["new_goal_err_mm"],
+    })  # fmt: skip
 
     summary["timings_s"] = timings
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
@@ -144,7 +177,12 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
     print(f"  tracking   {t['frames']} frames  elbow {t['elbow_err_mm_mean']:.1f} mm (p95 "
           f"{t['elbow_err_mm_p95']:.1f})  hand {t['hand_err_mm_mean']:.1f} mm  fail {100 * t['fail_frac']:.1f} %")  # fmt: skip
     d = summary["dmp"]
+    r = summary["retarget"]
+    print(f"  retarget   ARMAR-IIIb  TCP max {r['tcp_err_mm_max']:.1f} mm, mean joint error "
+          f"{r['joint_err_deg_mean']:.2f} deg, reachable {100 * r['reachable_frac']:.0f} %")
     print(f"  dmp        reproduction {d['reproduction_rmse_mm']:.2f} mm RMSE, new goal reached within "
           f"{d['new_goal_err_mm']:.2f} mm at t = tau")
-    print(f"  time       render {timings['render_s']:.1f} s, track {timings['track_s']:.1f} s (incl. compile)")
+    print(f"  speed      tracking {t['frames_per_s']:.1f} frames/s after compilation "
+          f"(render {timings['render_s']:.1f} s, track {timings['track_s']:.1f} s incl. compile, "
+          f"retarget {timings['retarget_s']:.1f} s)")
     return 0

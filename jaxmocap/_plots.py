@@ -134,30 +134,29 @@ def plot_error_curves(path, curves: dict[str, tuple[np.ndarray, np.ndarray]], ti
     return pathlib.Path(path)
 
 
-def plot_retarget_joints(path, result, arm: int = 1, max_joints: int = 7) -> pathlib.Path:
-    """Paper B Fig. 5 analogue: an arm's joint angles, the human reference mapped into the robot's
-    joint space (dotted, may leave the limits) against the robot's (solid, within them)."""
+def plot_retarget_joints(path, result, joints, title: str = "") -> pathlib.Path:
+    """Paper B Fig. 5 analogue: joint angles (indices ``joints`` into ``result.joint_names``), the
+    human reference mapped into the robot's joint space (dotted, may leave the limits) against
+    the robot's (solid, within them)."""
     plt = _mpl()
-    idx = [i for i, n in enumerate(result.joint_names) if result.measured[i]]
-    arm_name = result.arm_names[arm]
-    side = [i for i in idx if arm_name.lower()[0] in result.joint_names[i].lower()[:1] or
-            arm_name.lower() in result.joint_names[i].lower()] or idx  # fmt: skip
-    side = side[:max_joints]
+    joints = list(joints)
     t = np.asarray(result.timestamps) - float(result.timestamps[0])
-    cols = min(4, len(side))
-    rows = int(np.ceil(len(side) / cols))
+    cols = min(4, len(joints))
+    rows = int(np.ceil(len(joints) / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 2.6 * rows), squeeze=False, sharex=True)
-    for k, j in enumerate(side):
+    for k, j in enumerate(joints):
         ax = axes[k // cols, k % cols]
         ax.plot(t, np.degrees(result.reference[:, j]), "k:", label="human (MMM, mapped)")
         ax.plot(t, np.degrees(result.q[:, j]), "C0-", label="robot")
         ax.set_title(result.joint_names[j], fontsize=9)
         ax.set_ylabel("deg")
-    for k in range(len(side), rows * cols):
+    for k in range(len(joints), rows * cols):
         axes[k // cols, k % cols].axis("off")
     axes[0, 0].legend(fontsize=7)
     for ax in axes[-1]:
         ax.set_xlabel("time [s]")
+    if title:
+        fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)

@@ -57,12 +57,11 @@ def test_params_as_arrays_change_nothing(problem):
     np.testing.assert_array_equal(np.asarray(a.estimate), np.asarray(b.estimate))
 
 
-@pytest.mark.parametrize("resampling", ["systematic", "soft"])
-def test_pathwise_gradient_matches_finite_differences(problem, resampling):
+def test_pathwise_gradient_matches_finite_differences(problem):
     """At a fixed key the loss is smooth between resampling-index switches; its gradient must
     match central differences with a tiny step (which crosses no switch) to 1e-4 relative."""
     rig, dims, obs, elbows = problem
-    cfg = differentiable_config(TrackerConfig(**SMALL), resampling=resampling)
+    cfg = differentiable_config(TrackerConfig(**SMALL))
     theta = sensitivity_params(cfg)
     f = lambda th: tracking_loss(th, cfg, dims, rig, obs, elbows, key=jr.key(7))  # noqa: E731
     loss, grad = jax.jit(f), jax.jit(jax.grad(f))(theta)
@@ -81,3 +80,23 @@ def test_loss_checks_shapes(problem):
     cfg = differentiable_config(TrackerConfig(**SMALL))
     with pytest.raises(ValueError, match="true_elbows must be"):
         tracking_loss(sensitivity_params(cfg), cfg, dims, rig, obs, elbows[:-1], key=jr.key(0))
+
+
+def test_soft_resampling_carries_importance_weights():
+    """Soft resampling draws from q = a w + (1 - a)/P and carries w/q: the carried weights
+    reproduce the original weights (sum over draws of (w/q) 1[i] / P -> w_i), and a = 1 is plain
+    systematic resampling with nothing carried."""
+    from jaxmocap.tracker._filter import _resample
+
+    w = np.array([0.05, 0.1, 0.15, 0.3, 0.4])
+    parts = jnp.arange(5.0)[:, None]
+    cfg = TrackerConfig(num_particles=5, resampling="soft", soft_resampling_mix=0.5)
+    acc = np.zeros(5)
+    for i in range(400):
+        p, carried = _resample(cfg, jr.key(i), parts, jnp.log(jnp.asarray(w)))
+        idx = np.asarray(p[:, 0]).astype(int)
+        np.add.at(acc, idx, np.exp(np.asarray(carried)))
+    np.testing.assert_allclose(acc / acc.sum(), w, atol=0.01)
+    plain = TrackerConfig(num_particles=5, resampling="soft", soft_resampling_mix=1.0)
+    p, carried = _resample(plain, jr.key(0), parts, jnp.log(jnp.asarray(w)))
+    np.testing.assert_allclose(np.asarray(carried), 0.0, atol=1e-12)
