@@ -19,6 +19,15 @@ from ._capture import (
     capture_step as capture_step,
     track as track,
 )
+from ._batch import (
+    BATCH_AXIS as BATCH_AXIS,
+    BatchRetargetResult as BatchRetargetResult,
+    BatchTrackResult as BatchTrackResult,
+    default_mesh as default_mesh,
+    retarget_many as retarget_many,
+    track_many as track_many,
+    track_sequence as track_sequence,
+)
 from ._fit import (
     body_dimensions_from_points as body_dimensions_from_points,
     fit_upper_body as fit_upper_body,

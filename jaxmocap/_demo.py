@@ -54,8 +54,9 @@ def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
     hand = res.joints[:, 6].astype(np.float64)
     t = np.arange(len(hand)) / res.fps
     model = dmp.learn_dmp(t, hand, num_basis=min(30, len(hand) // 2))
-    # the DMP reaches its goal at t = tau (the demonstration's duration)
-    steps = len(hand)
+    # the DMP's phase is 0.01 at t = tau (the demonstration's duration); it settles on the goal
+    # shortly after, so the rollout runs to 1.5 tau
+    steps = int(1.5 * len(hand))
     demo = dmp.rollout(model, num_steps=len(hand), dt=1.0 / res.fps)
     goal = hand[-1] + np.array([0.10, -0.05, 0.0])
     reach = dmp.rollout(model, goal=goal, num_steps=steps, dt=1.0 / res.fps)
@@ -181,7 +182,7 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
     print(f"  retarget   ARMAR-IIIb  TCP max {r['tcp_err_mm_max']:.1f} mm, mean joint error "
           f"{r['joint_err_deg_mean']:.2f} deg, reachable {100 * r['reachable_frac']:.0f} %")
     print(f"  dmp        reproduction {d['reproduction_rmse_mm']:.2f} mm RMSE, new goal reached within "
-          f"{d['new_goal_err_mm']:.2f} mm at t = tau")
+          f"{d['new_goal_err_mm']:.2f} mm at t = 1.5 tau")
     print(f"  speed      tracking {t['frames_per_s']:.1f} frames/s after compilation "
           f"(render {timings['render_s']:.1f} s, track {timings['track_s']:.1f} s incl. compile, "
           f"retarget {timings['retarget_s']:.1f} s)")

@@ -135,3 +135,9 @@ from ._stream import (
     encode_packet as encode_packet,
     relay as relay,
 )
+from ._implicit import HESSIANS as HESSIANS
+from ._implicit import ArmParameters as ArmParameters
+from ._implicit import ImplicitSolution as ImplicitSolution
+from ._implicit import retarget_implicit as retarget_implicit
+from ._implicit import solution_jacobian as solution_jacobian
+from ._implicit import solve_arm_implicit as solve_arm_implicit
