@@ -28,22 +28,28 @@ calibrated rig). Per frame, for every blob (vmapped) and particle (vmapped):
    it is *ambiguous*, not measured, and keeps the filter's estimate (which stays on the merged
    skin region and picks the hand up when it leaves it) for up to ``max_coast`` frames. The head
    under a hand is still tracked but not reported as measured.
-5. **Refinement**: in each image the estimate's projection is moved by ``mean_shift_iterations``
-   mean-shift steps to the centroid of the skin pixels inside a disc of radius ``k_w r`` (for the
-   head cut ``head_cut r`` below its centre, above the neck) that are closer, in units of each
-   blob's projected radius, to this blob than to any other unambiguous blob; the two centroids
-   are triangulated and replace the estimate (the cloud moves with them) unless farther than
-   ``gate``. Sub-pixel centroids give the depth precision that box likelihoods cannot (1 px of
-   disparity is ~45 mm of depth at 1.5 m with a 90 mm baseline).
+5. **Refinement**: (the skin masks may first be closed, ``closing``.) In each image the
+   estimate's projection is moved by ``mean_shift_iterations`` mean-shift steps to the
+   centroid of the skin pixels inside a disc of radius ``k_w r`` (for the head cut
+   ``head_cut r`` below its centre, above the neck) that are closer, in units of each blob's
+   projected radius, to this blob than to any other unambiguous blob; the two centroids are
+   triangulated. For a hand, a grey-level
+   (Lucas-Kanade) match of its eroded skin window from the left into the right image then sets
+   the disparity sub-pixel from the skin's shading (silhouettes are biased: an outline's mixed
+   pixels take the colour of a background that differs between the views), and the centre is
+   placed the sphere model's depth behind the matched surface point (:func:`_match`). The
+   result replaces the estimate (the cloud moves with it) unless farther than ``gate``. 1 px
+   of disparity is ~80 mm of depth at 2 m with a 90 mm baseline.
 6. **Measured flag**: at the refined point ``confidence = min_c clip(q_c, 0, 1)``; the blob is
    measured if the frame is valid, the blob active and unambiguous, the confidence at least
    ``measured_threshold`` (``entry_threshold`` for a blob that was not measured in the previous
    frame: a lost hand's search must not settle on a patch of skin-coloured background), the
    surround's skin fraction at most ``max_surround`` in both images (a hand against
    skin-coloured background cannot be placed in depth), its inner squares inside both images,
-   and, for the head, its jump from the prediction below ``head_gate``. A hidden or out-of-view
-   hand has no skin there (``q`` near 0): it is reported as not measured, its filter coasts on
-   the prediction with a spreading, unweighted cloud.
+   its claimed skin clear of the image borders (a cut blob's centroids are biased), and, for
+   the head, its jump from the prediction below ``head_gate``. A hidden or out-of-view hand
+   has no skin there (``q`` near 0): it is reported as not measured, its filter coasts on the
+   prediction with a spreading, unweighted cloud.
 7. **Re-initialisation**: a blob lost for ``reacquire_after`` frames is re-seeded at a stereo skin
    blob candidate (:mod:`._detect`) of the right metric size, away from the other tracked blobs
    and (hands) within ``reach`` of the head: the nearest to where it was last, a candidate on the
@@ -69,7 +75,7 @@ from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 
 from .._resampling import systematic_resample
 from ..cameras import StereoRig, project, triangulate
-from ..images import ImageFeatures
+from ..images import ImageFeatures, dilate
 from ._boxes import box_count, cell_integral
 from ._detect import BlobCandidates, match_stereo, skin_peaks
 
@@ -152,6 +158,21 @@ class BlobParams(eqx.Module):
     """Standard deviation of the particle cloud around a (re)initialised blob (m)."""
     reacquire_after: Int[Array, ""]
     """Frames a blob must be lost before it is re-seeded from the skin blob candidates."""
+    max_disparity_change: Float[Array, ""]
+    """Largest change (pixels) the grey-level match may make to the centroids' disparity;
+    beyond it the match is rejected and the centroids are triangulated."""
+    max_match_std: Float[Array, ""]
+    """Largest standard deviation (pixels) of the matched translation, from the residuals, of
+    a match that is used (a window without shading cannot be matched; its centroids are
+    triangulated instead)."""
+    min_match_texture: Float[Array, ""]
+    """Smallest texture-to-noise ratio of a match that is used: the mean squared grey-level
+    gradient of the window over the variance of the match residuals. Sensor noise alone gives
+    about 0.5; the shading of rendered skin gave 1.7-9."""
+    surface_depth: Float[Array, ""]
+    """1: the matched disparity is that of the visible surface, and the centre is placed the
+    sphere model's depth behind it (``k R_b`` along the viewing ray, see :func:`_match`);
+    0: the matched point is used as it is."""
     max_coast: Int[Array, ""]
     """Frames an ambiguous hand stays active (coasting through a crossing) before it may be
     re-seeded like a lost one."""
@@ -167,6 +188,19 @@ class BlobParams(eqx.Module):
     """Cell size (pixels) of the connected-component grid of the detector."""
     max_candidates: int = eqx.field(static=True)
     """Skin components per image kept by the detector."""
+    match_iterations: int = eqx.field(static=True)
+    """Gauss-Newton steps of the grey-level stereo match that sets each blob's disparity
+    (0: triangulate the skin centroids only)."""
+    match_erosion: int = eqx.field(static=True)
+    """Pixels the matched window keeps away from the skin mask's border (mixed pixels there
+    take the colour of a background that differs between the views)."""
+    closing: int = eqx.field(static=True)
+    """Side of the square of the morphological closing applied to the skin masks before
+    anything reads them (odd; 1: none). It fills the pinholes that sensor noise punches into
+    dark, shaded skin, which differ between the two views and thin out the matched window.
+    Off by default: 5 merged a hand with the face beside it (a 4-pixel gap) and sent the hand's
+    depth astray in a test, and 3 let the head's centroid drift while a hand covered the face
+    (the grey-level match, which does not need it, removed the depth errors it was meant for)."""
 
     def __init__(
         self,
@@ -207,6 +241,13 @@ class BlobParams(eqx.Module):
         mean_shift_iterations: int = 3,
         detect_cell: int = 4,
         max_candidates: int = 16,
+        closing: int = 1,
+        match_iterations: int = 4,
+        match_erosion: int = 2,
+        max_disparity_change: float = 1.0,
+        max_match_std: float = 0.1,
+        min_match_texture: float = 1.0,
+        surface_depth: bool = True,
     ):
         if not isinstance(rig, StereoRig):
             raise ValueError(f"rig must be a jaxmocap.cameras.StereoRig; got {type(rig).__name__}")
@@ -230,6 +271,8 @@ class BlobParams(eqx.Module):
             "head_cut": head_cut,
             "reach": reach, "size_tolerance": size_tolerance, "init_spread": init_spread,
             "side_penalty": side_penalty, "neck": neck, "head_gate": head_gate,
+            "max_disparity_change": max_disparity_change, "max_match_std": max_match_std,
+            "min_match_texture": min_match_texture,
         }  # fmt: skip
         for name, value in positive.items():
             if not isinstance(value, jax.core.Tracer):
@@ -253,7 +296,8 @@ class BlobParams(eqx.Module):
             ("window_samples", window_samples, 4),
             ("mean_shift_iterations", mean_shift_iterations, 0), ("detect_cell", detect_cell, 1),
             ("max_candidates", max_candidates, 3), ("reacquire_after", reacquire_after, 1),
-            ("max_coast", max_coast, 1),
+            ("max_coast", max_coast, 1), ("closing", closing, 1),
+            ("match_iterations", match_iterations, 0), ("match_erosion", match_erosion, 0),
         )  # fmt: skip
         for name, value, lo in integers:
             if isinstance(value, bool) or int(value) != value or value < lo:
@@ -306,6 +350,15 @@ class BlobParams(eqx.Module):
         self.mean_shift_iterations = int(mean_shift_iterations)
         self.detect_cell = int(detect_cell)
         self.max_candidates = int(max_candidates)
+        if not int(closing) % 2:
+            raise ValueError(f"closing must be an odd integer >= 1; got {closing!r}")
+        self.closing = int(closing)
+        self.match_iterations = int(match_iterations)
+        self.match_erosion = int(match_erosion)
+        self.max_disparity_change = _scalar(max_disparity_change, dtype)
+        self.max_match_std = _scalar(max_match_std, dtype)
+        self.min_match_texture = _scalar(min_match_texture, dtype)
+        self.surface_depth = _scalar(1.0 if surface_depth else 0.0, dtype)
 
     @classmethod
     def from_body(cls, rig: StereoRig, dims, **kwargs) -> "BlobParams":
@@ -420,13 +473,16 @@ def _log_likelihood(params, tables, b, X, others, active):
 # ----------------------------------------------------------------------------- refinement
 
 
-def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b, claimers):
-    """One mean-shift step: centroid of this blob's skin pixels in a disc around ``centre``.
+def _claimed_grid(params, mask, cam, centre, r, all_centres, all_r, b, claimers):
+    """The pixel lattice of the window around ``centre`` and which of its pixels this blob
+    claims: ``(uu (1, G), vv (G, 1), skin in the window (G, G), claimed skin (G, G), stride)``.
 
     The disc (radius ``k_w r``) is sampled on the pixel lattice with an integer stride (1 unless
     the disc is wider than ``window_samples`` pixels), so every sample is a pixel centre and the
     centroid has no rounding bias. For the head, pixels more than ``head_cut * r`` below the
-    centre are left out (the neck continues the face downwards).
+    centre are left out (the neck continues the face downwards). A skin pixel is claimed if it
+    is nearer (in units of each blob's projected radius) to this blob than to any other
+    unambiguous active blob.
     """
     G = params.window_samples
     w = params.window_scale * r
@@ -443,48 +499,184 @@ def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b, claim
     in_disc = d_self <= (w / r) ** 2
     cut = jnp.where(b == HEAD, params.head_cut, jnp.inf)
     in_disc = in_disc & (vv <= centre[1] + cut * r)
-    # normalised distance to every blob's projection; a pixel belongs to the nearest blob
     du = uu[None] - all_centres[:, 0, None, None]
     dv = vv[None] - all_centres[:, 1, None, None]
     d_all = (du * du + dv * dv) / (all_r[:, None, None] ** 2)
     others = (jnp.arange(NUM_BLOBS) != b) & claimers
     d_all = jnp.where(others[:, None, None], d_all, jnp.inf)
     claimed = d_self <= jnp.min(d_all, axis=0)
-    wgt = (skin & in_disc & claimed).astype(centre.dtype)
+    return uu, vv, skin & in_disc, skin & in_disc & claimed, stride
+
+
+def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b, claimers):
+    """One mean-shift step: centroid of this blob's claimed skin pixels (:func:`_claimed_grid`).
+
+    Returns:
+        ``(centroid, area, clipped)``: the centroid (``centre`` where the disc holds no skin),
+        the claimed skin area in pixels, and whether claimed skin touches the image border
+        (the blob is cut by it: its centroid is biased, differently in the two views).
+    """
+    uu, vv, _, use, stride = _claimed_grid(
+        params, mask, cam, centre, r, all_centres, all_r, b, claimers
+    )
+    wgt = use.astype(centre.dtype)
     n = jnp.sum(wgt)
     cu = jnp.sum(wgt * uu) / jnp.maximum(n, 1.0)
     cv = jnp.sum(wgt * vv) / jnp.maximum(n, 1.0)
     new = jnp.where(n > 0, jnp.stack([cu, cv]), centre)
-    return new, n * stride * stride
+    edge = (uu <= stride - 1) | (uu >= cam.width - stride) | (vv <= stride - 1) | (
+        vv >= cam.height - stride
+    )
+    clipped = jnp.any(use & edge)
+    return new, n * stride * stride, clipped
 
 
-def _refine(params, skin, X_est, b, all_pix, all_r, claimers):
-    """Mean-shift the projections of ``X_est`` in both images and triangulate."""
-    outs, areas = [], []
+def _bilinear(img: Array, x: Array, y: Array) -> Array:
+    """Bilinear grey value at fractional pixel positions (clamped to the image)."""
+    H, W = img.shape
+    x = jnp.clip(x, 0.0, W - 1.0)
+    y = jnp.clip(y, 0.0, H - 1.0)
+    x0 = jnp.clip(jnp.floor(x).astype(jnp.int32), 0, W - 2)
+    y0 = jnp.clip(jnp.floor(y).astype(jnp.int32), 0, H - 2)
+    fx = x - x0.astype(x.dtype)
+    fy = y - y0.astype(y.dtype)
+    t = img.astype(x.dtype)
+    a, b_ = t[y0, x0], t[y0, x0 + 1]
+    c, d = t[y0 + 1, x0], t[y0 + 1, x0 + 1]
+    return (a * (1 - fx) + b_ * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
+
+
+def _match(params, gray, skin, X, b, all_pix, all_r, claimers):
+    """Grey-level stereo match of a blob: the disparity of its skin, sub-pixel.
+
+    Skin silhouettes give poor disparities: the mixed pixels on a blob's outline take the
+    colour of the background behind it, which differs between the views (parallax), so an
+    outline gains or loses a pixel on one side in one view (0.5 px of disparity, 40 mm of depth
+    at 2 m). Here the window of claimed skin pixels of the left image (:func:`_claimed_grid`
+    at the projection of ``X``), eroded by ``match_erosion`` pixels, is matched into the right
+    image by Gauss-Newton on ``sum_i w_i (I_r(p_i + t) + beta - I_l(p_i))^2`` over the
+    translation ``t`` (from the projection of ``X``) and a brightness offset ``beta``
+    (Lucas-Kanade); the shading of the skin is the texture. The left centroid and its match
+    are triangulated. That point lies on the visible surface: the sphere model places the blob's
+    centre ``k R_b`` behind it along the viewing ray, ``k = sum_i g_i^2 sqrt(1 - rho_i^2) /
+    sum_i g_i^2`` (the depth of a sphere's surface at normalised image distance ``rho_i`` from
+    its centre, averaged with the weights ``g_i^2`` that the match gives the pixels).
+
+    Returns:
+        ``(X_new, ok, t_std)``; ``X`` where the match is rejected (skin of another blob in
+        the window, fewer than 20 pixels, a
+        standard deviation ``t_std`` of the translation above ``max_match_std`` pixels, a
+        texture-to-noise ratio below ``min_match_texture``, a change of more than
+        ``max_disparity_change`` pixels, not finite).
+    """
+    cam_l, cam_r = params.rig.left, params.rig.right
+    r = _projected_radius(params, X, params.radius[b])
+    c_l = project(cam_l, X).pixels
+    c_r = project(cam_r, X).pixels
+    uu, vv, window, use, _ = _claimed_grid(
+        params, skin[0], cam_l, c_l, r[0], all_pix[:, 0], all_r[:, 0], b, claimers
+    )
+    # skin of another blob in the window: the regions touch (a hand at the face or at the other
+    # hand), the window's texture is partly theirs, at their depth: no match
+    merged = jnp.any(window & ~use)
+    e = params.match_erosion
+    H, W = skin.shape[-2:]
+    interior = use
+    if e > 0:
+        for du, dv in ((e, 0), (-e, 0), (0, e), (0, -e)):
+            ui = jnp.clip(uu + du, 0, W - 1).astype(jnp.int32)
+            vi = jnp.clip(vv + dv, 0, H - 1).astype(jnp.int32)
+            interior = interior & skin[0][vi, ui]
+    dtype = X.dtype
+    w = interior.astype(dtype)
+    ul = jnp.broadcast_to(uu, w.shape)
+    vl = jnp.broadcast_to(vv, w.shape)
+    i_l = _bilinear(gray[0], ul, vl)
+    img_r = gray[1]
+
+    def gn(_, carry):
+        t, beta = carry
+        x, y = ul + t[0], vl + t[1]
+        i_r = _bilinear(img_r, x, y)
+        gx = 0.5 * (_bilinear(img_r, x + 1.0, y) - _bilinear(img_r, x - 1.0, y))
+        gy = 0.5 * (_bilinear(img_r, x, y + 1.0) - _bilinear(img_r, x, y - 1.0))
+        res = i_r + beta - i_l
+        jac = jnp.stack([gx, gy, jnp.ones_like(gx)], -1)  # (G, G, 3)
+        A = jnp.einsum("ij,ijk,ijl->kl", w, jac, jac) + 1e-3 * jnp.eye(3, dtype=dtype)
+        g = jnp.einsum("ij,ijk,ij->k", w, jac, res)
+        delta = -jnp.linalg.solve(A, g)
+        return t + delta[:2], beta + delta[2]
+
+    t0 = c_r - c_l
+    t, beta = lax.fori_loop(0, params.match_iterations, gn, (t0, jnp.zeros((), dtype)))
+    x, y = ul + t[0], vl + t[1]
+    gx = 0.5 * (_bilinear(img_r, x + 1.0, y) - _bilinear(img_r, x - 1.0, y))
+    gy = 0.5 * (_bilinear(img_r, x, y + 1.0) - _bilinear(img_r, x, y - 1.0))
+    info = w * (gx * gx + gy * gy)
+    n = jnp.sum(w)
+    # standard deviation of the matched translation from the residuals (Gauss-Newton
+    # covariance sigma^2 A^-1): a window without shading (flat colour) gives a large one
+    res = _bilinear(img_r, x, y) + beta - i_l
+    sigma2 = jnp.sum(w * res * res) / jnp.maximum(n - 3.0, 1.0)
+    jac = jnp.stack([gx, gy, jnp.ones_like(gx)], -1)
+    A = jnp.einsum("ij,ijk,ijl->kl", w, jac, jac) + 1e-3 * jnp.eye(3, dtype=dtype)
+    cov = sigma2 * jnp.linalg.inv(A)
+    t_std = jnp.sqrt(jnp.maximum(jnp.maximum(cov[0, 0], cov[1, 1]), 0.0))
+    snr = jnp.sum(info) / jnp.maximum(n * sigma2, 1e-9)
+    X_s = triangulate(params.rig, c_l, c_l + t)
+    rho2 = ((ul - c_l[0]) ** 2 + (vl - c_l[1]) ** 2) / (r[0] * r[0])
+    k = jnp.sum(info * jnp.sqrt(jnp.clip(1.0 - rho2, 0.0, 1.0))) / jnp.maximum(jnp.sum(info), 1e-9)
+    centre_l = -cam_l.R_cam_from_world.T @ cam_l.t_cam_from_world
+    ray = X_s - centre_l
+    ray = ray / jnp.sqrt(jnp.sum(ray * ray) + 1e-12)
+    X_c = X_s + params.surface_depth * k * params.radius[b] * ray
+    ok = (
+        (n >= 20.0)
+        & ~merged
+        & (t_std <= params.max_match_std)
+        & (snr >= params.min_match_texture)
+        & (jnp.sqrt(jnp.sum((t - t0) ** 2)) <= params.max_disparity_change)
+        & jnp.all(jnp.isfinite(X_c))
+    )
+    return jnp.where(ok, X_c, X), ok, t_std
+
+
+def _refine(params, skin, gray, X_est, b, all_pix, all_r, claimers):
+    """Mean-shift the projections of ``X_est`` in both images and triangulate; then, for the
+    hands, the grey-level match (:func:`_match`) sets the depth when ``gray`` is given.
+
+    Returns:
+        ``(X, ok, clipped)``: the refined point (``X_est`` where refinement failed), whether it
+        succeeded, and whether the blob's claimed skin touches a border of either image.
+    """
+    outs, areas, clips = [], [], []
     for c, cam in enumerate((params.rig.left, params.rig.right)):
         centre = all_pix[b, c]
         r = all_r[b, c]
 
         def body(_, carry, c=c, cam=cam, r=r):
-            cen, _ = carry
             return _claimed_centroid(
-                params, skin[c], cam, cen, r, all_pix[:, c], all_r[:, c], b, claimers
+                params, skin[c], cam, carry[0], r, all_pix[:, c], all_r[:, c], b, claimers
             )
 
-        cen, area = lax.fori_loop(
-            0, params.mean_shift_iterations, body, (centre, jnp.zeros((), centre.dtype))
-        )
-        if params.mean_shift_iterations == 0:
-            cen, area = _claimed_centroid(params, skin[c], cam, centre, r, all_pix[:, c],
-                                          all_r[:, c], b, claimers)  # fmt: skip
+        init = (centre, jnp.zeros((), centre.dtype), jnp.zeros((), bool))
+        cen, area, clip = lax.fori_loop(0, max(params.mean_shift_iterations, 1), body, init)
         outs.append(cen)
         areas.append(area)
+        clips.append(clip)
     X_ref = triangulate(params.rig, outs[0], outs[1])
     expected = jnp.pi * all_r[b] ** 2
-    enough = jnp.all(jnp.stack(areas) > 0.25 * expected)
+    enough = jnp.all(jnp.stack(areas) > 0.25 * expected) & jnp.all(jnp.isfinite(X_ref))
+    X_ref = jnp.where(enough, X_ref, X_est)
+    if gray is not None and params.match_iterations > 0:
+        # :func:`step` passes ``gray`` for the hands only: the head's skin is the face, which
+        # the hair cuts off at the top and the back; its outline is a poor sphere and the
+        # sphere's surface depth does not apply
+        X_m, _, _ = _match(params, gray, skin, X_ref, b, all_pix, all_r, claimers)
+        X_ref = jnp.where(enough, X_m, X_ref)
     near = jnp.sum((X_ref - X_est) ** 2) < params.gate**2
     ok = enough & near & jnp.all(jnp.isfinite(X_ref))
-    return jnp.where(ok, X_ref, X_est), ok
+    return jnp.where(ok, X_ref, X_est), ok, clips[0] | clips[1]
 
 
 def _projected_radius(params, X, R):
@@ -503,28 +695,40 @@ def _tables(params: BlobParams, skin: Bool[Array, "2 H W"]) -> Array:
     return jax.vmap(lambda m: cell_integral(m, params.cell))(skin)
 
 
-def detect_candidates(params: BlobParams, obs: ImageFeatures) -> BlobCandidates:
-    """Stereo skin blob candidates of a frame (:mod:`jaxmocap.blobs._detect`).
+def _clean_skin(params: BlobParams, skin: Bool[Array, "2 H W"]) -> Bool[Array, "2 H W"]:
+    """Morphological closing (dilation, then erosion; squares of side ``closing``) of both skin
+    masks, separably; outside the image counts as neither (OpenCV's default borders)."""
+    k = params.closing
+    if k == 1:
+        return skin
+    close = lambda m: ~dilate(~dilate(m, k), k)
+    return jax.vmap(close)(skin)
 
-    Args:
-        params: tracker parameters (rig, detector sizes, depth range); the detector's squares
-            have the fixed proportions of :func:`skin_peaks` (static, so that its box sizes are).
-        obs: features of one stereo frame (``skin`` of shape ``(2, H, W)``).
 
-    Returns:
-        :class:`BlobCandidates` (``K = max_candidates``).
-    """
+def _detect(params: BlobParams, skin: Bool[Array, "2 H W"]) -> BlobCandidates:
     peaks = [
-        skin_peaks(
-            obs.skin[c],
-            cell=params.detect_cell,
-            max_peaks=params.max_candidates,
-        )
+        skin_peaks(skin[c], cell=params.detect_cell, max_peaks=params.max_candidates)
         for c in range(2)
     ]
     return match_stereo(
         params.rig, peaks[0], peaks[1], depth_range=(params.depth_range[0], params.depth_range[1])
     )
+
+
+def detect_candidates(params: BlobParams, obs: ImageFeatures) -> BlobCandidates:
+    """Stereo skin blob candidates of a frame (:mod:`jaxmocap.blobs._detect`).
+
+    Args:
+        params: tracker parameters (rig, detector sizes, depth range, closing of the masks); the
+            detector's squares have the fixed proportions of :func:`skin_peaks` (static, so that
+            its box sizes are).
+        obs: features of one stereo frame (``skin`` of shape ``(2, H, W)``).
+
+    Returns:
+        :class:`BlobCandidates` (``K = max_candidates``).
+    """
+    _check_obs(obs)
+    return _detect(params, _clean_skin(params, obs.skin))
 
 
 def _fits(params, cand: BlobCandidates, b: int | Array) -> Array:
@@ -629,6 +833,11 @@ def _check_obs(obs: ImageFeatures) -> None:
         )
     if obs.valid.shape != (2,):
         raise ValueError(f"obs.valid must have shape (2,); got {tuple(obs.valid.shape)}")
+    if obs.gray is not None and tuple(obs.gray.shape) != tuple(obs.skin.shape):
+        raise ValueError(
+            f"obs.gray must have the shape of obs.skin {tuple(obs.skin.shape)}; "
+            f"got {tuple(obs.gray.shape)}"
+        )
 
 
 def _check_image_size(params: BlobParams, obs: ImageFeatures) -> None:
@@ -657,7 +866,7 @@ def init(params: BlobParams, obs: ImageFeatures, *, key: PRNGKeyArray) -> BlobSt
     """
     _check_obs(obs)
     _check_image_size(params, obs)
-    cand = detect_candidates(params, obs)
+    cand = _detect(params, _clean_skin(params, obs.skin))
     pos, found = _assign(params, cand)
     frame_ok = jnp.all(obs.valid)
     found = found & frame_ok
@@ -687,6 +896,7 @@ def step(
     """
     _check_obs(obs)
     _check_image_size(params, obs)
+    obs = obs._replace(skin=_clean_skin(params, obs.skin))
     P = params.num_particles
     frame_ok = jnp.all(obs.valid)
     tables = _tables(params, obs.skin)
@@ -735,14 +945,23 @@ def step(
     overlapped = jnp.any(jnp.any(touching, axis=-1) & pair, axis=-1)
     ambiguous = overlapped & (blob_ids != HEAD)
     # the head is still tracked under a hand, but its centroid then includes hand pixels:
-    # it is not reported as a measurement
-    covered = overlapped & (blob_ids == HEAD)
+    # it is not reported as a measurement. That holds for a hand that stayed in front of the
+    # face for longer than max_coast (no longer active, not measured) as much as for an active
+    # one: its filter's estimate stays on the merged skin region
+    hand_near = jnp.any(touching[HEAD], axis=-1) & (active | ~state.measured)
+    covered = (overlapped | jnp.any(hand_near & (blob_ids != HEAD))) & (blob_ids == HEAD)
 
     # 4. refinement; pixels are shared out among the unambiguous active blobs
     claimers = active & ~ambiguous
-    refined, _ = jax.vmap(lambda X, b: _refine(params, obs.skin, X, b, est_pix, est_r, claimers))(
-        est, blob_ids
+    # the head without, the hands (vmapped) with the grey-level match
+    head_ref, _, head_clip = _refine(
+        params, obs.skin, None, est[HEAD], HEAD, est_pix, est_r, claimers
     )
+    hand_ref, _, hand_clip = jax.vmap(
+        lambda X, b: _refine(params, obs.skin, obs.gray, X, b, est_pix, est_r, claimers)
+    )(est[1:], blob_ids[1:])
+    refined = jnp.concatenate([head_ref[None], hand_ref])
+    clipped = jnp.concatenate([head_clip[None], hand_clip])
 
     # 5. confidence and measured flag at the refined position
     q, f_in, inside, _ = jax.vmap(lambda X, R: _scores(params, tables, X, R))(
@@ -760,6 +979,7 @@ def step(
         )
         & (clutter <= params.max_surround)
         & jnp.all(inside, axis=-1)
+        & ~clipped
     )
     # the head moves slowly: a sudden jump of its refined centre is a hand (lost, or not yet
     # found) in front of the face pulling the centroid, not head motion
@@ -793,7 +1013,7 @@ def step(
     need = (lost >= params.reacquire_after) & ~(ambiguous & (lost < params.max_coast)) & frame_ok
 
     def reacquire(_):
-        cand = detect_candidates(params, obs)
+        cand = _detect(params, obs.skin)
         act = ~need | measured
         pos, got = position, jnp.zeros((NUM_BLOBS,), bool)
         for b in range(NUM_BLOBS):  # in turn, so that two lost hands cannot take one blob

@@ -47,6 +47,10 @@ class ImageFeatures(NamedTuple):
     """False for an image without contrast (all black, all white, a dropped frame): its gradient
     map is zero and downstream filters treat the frame as unobserved (the masks are left as
     computed)."""
+    gray: UInt8[Array, "*batch H W"] | None = None
+    """The grey image (``cv2.COLOR_RGB2GRAY``) the gradients were computed from; the blob
+    tracker matches it between the two views for sub-pixel disparities. None where features
+    were built without it (the tracker then triangulates skin centroids only)."""
 
 
 class ImagePipeline(eqx.Module):
@@ -128,7 +132,7 @@ def _features(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> ImageFea
     # slower. Consumers read ``valid`` instead (an image without contrast has no skin anyway
     # unless it is uniformly skin-coloured).
     gradient = jnp.where(valid, gradient, 0.0).astype(jnp.float32)
-    return ImageFeatures(skin=skin, shirt=shirt, gradient=gradient, valid=valid)
+    return ImageFeatures(skin=skin, shirt=shirt, gradient=gradient, valid=valid, gray=gray)
 
 
 def process_image(pipeline: ImagePipeline, image: UInt8[ArrayLike, "H W 3"]) -> ImageFeatures:

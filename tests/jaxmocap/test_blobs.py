@@ -331,3 +331,9 @@ def test_blank_frame_and_bad_input():
         jb.track_blobs(PARAMS, obs, key=jax.random.key(0))
     with pytest.raises(ValueError, match="ImageFeatures"):
         jb.step(PARAMS, _init(PARAMS, obs, jax.random.key(0)), (1, 2), key=jax.random.key(0))
+    with pytest.raises(ValueError, match="obs.gray"):
+        jb.init(PARAMS, obs._replace(gray=obs.gray[:, :100]), key=jax.random.key(0))
+    with pytest.raises(ValueError, match="closing"):
+        jb.BlobParams(RIG, closing=4)
+    with pytest.raises(ValueError, match="max_match_std"):
+        jb.BlobParams(RIG, max_match_std=-1.0)

@@ -256,6 +256,8 @@ def _compare(img, pipe):
     assert np.mean(np.asarray(feats.shirt) == shirt) >= 0.995
     np.testing.assert_allclose(np.asarray(feats.gradient), grad, atol=1e-6)
     assert feats.gradient.dtype == jnp.float32 and bool(feats.valid)
+    # the grey image the blob tracker matches is cvtColor's, exactly
+    np.testing.assert_array_equal(np.asarray(feats.gray), cv2.cvtColor(img, cv2.COLOR_RGB2GRAY))
     return feats
 
 
