@@ -15,22 +15,61 @@ def _prepare(out: pathlib.Path, force: bool) -> None:
     out.mkdir(parents=True, exist_ok=True)
 
 
+def atomic_path(path: pathlib.Path):
+    """Context manager: yields a temporary name beside ``path`` and renames it to ``path`` only
+    when the block completes, so an interrupted run never leaves a half-written file that looks
+    complete."""
+    import contextlib
+    import os
+
+    @contextlib.contextmanager
+    def cm():
+        tmp = path.with_name(f".{path.stem}.part{path.suffix}")
+        try:
+            yield tmp
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
+
+    return cm()
+
+
+def write_json(path: pathlib.Path, data: dict) -> None:
+    """``data`` as indented JSON, written atomically (:func:`atomic_path`)."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(json.dumps(data, indent=2) + "\n")
+
+
 def _write_tracking(out: pathlib.Path, res) -> None:
-    np.savez(out / "tracked.npz", fps=res.fps, arm_angles=res.arm_angles, arm_angles_raw=res.arm_angles_raw,
+    with atomic_path(out / "tracked.npz") as tmp:
+        _savez_tracking(tmp, res)
+    with atomic_path(out / "tracked.csv") as tmp:
+        _savetxt_tracking(tmp, res)
+
+
+def _savez_tracking(path: pathlib.Path, res) -> None:
+    np.savez(path, fps=res.fps, arm_angles=res.arm_angles, arm_angles_raw=res.arm_angles_raw,
              shoulder_offsets=res.shoulder_offsets, joints_left_cam=res.joints,
              hands_measured=res.hands_measured, edge_error=res.edge_error,
              distance_error=res.distance_error, unreliable=res.unreliable)  # fmt: skip
+
+
+def _tracking_header() -> list[str]:
     names = ["head", "l_shoulder", "l_elbow", "l_hand", "r_shoulder", "r_elbow", "r_hand"]
     header = ["frame", "time_s"]
     header += [f"{arm}_theta{j + 1}_rad" for arm in ("left", "right") for j in range(4)]
     header += [f"{n}_{c}_m" for n in names for c in "xyz"]
     header += ["left_unreliable", "right_unreliable"]
+    return header
+
+
+def _savetxt_tracking(path: pathlib.Path, res) -> None:
+    header = _tracking_header()
     t = res.arm_angles.shape[0]
     rows = np.concatenate([np.arange(t)[:, None], (np.arange(t) / res.fps)[:, None],
                            res.arm_angles.reshape(t, -1), res.joints.reshape(t, -1),
                            res.unreliable.astype(float)], axis=1)  # fmt: skip
-    np.savetxt(out / "tracked.csv", rows, delimiter=",", header=",".join(header), comments="",
-               fmt="%.6g")  # fmt: skip
+    np.savetxt(path, rows, delimiter=",", header=",".join(header), comments="", fmt="%.6g")
 
 
 def _tracking_errors(res, gt) -> dict:
@@ -95,7 +134,7 @@ def _retarget_stage(out: pathlib.Path, res) -> dict:
     stage = out / "robot"
     stage.mkdir(exist_ok=True)
     summary = write_retarget_outputs(stage, motion, result, robot, rate=100.0)
-    (stage / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(stage / "summary.json", summary)
     return summary
 
 
@@ -172,7 +211,7 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
     })  # fmt: skip
 
     summary["timings_s"] = timings
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "summary.json", summary)
     t = summary["tracking"]
     print(f"jaxmocap demo -> {out}")
     print(f"  tracking   {t['frames']} frames  elbow {t['elbow_err_mm_mean']:.1f} mm (p95 "

@@ -14,7 +14,6 @@ robot's control rate within its joint velocity limits.
 
 from __future__ import annotations
 
-import json
 import pathlib
 
 import numpy as np
@@ -97,10 +96,11 @@ def add_retarget_parser(sub) -> None:
 def run_retarget_command(args) -> int:
     import retarget
 
-    from ._demo import _prepare
+    from ._demo import _prepare, write_json
 
     if not args.rate > 0:
         raise ValueError(f"--rate must be positive, got {args.rate}")
+    print(f"jaxmocap retarget: converting {args.motion} into the MMM ...", flush=True)
     motion = motion_to_mmm(args.motion, mmm_map=args.mmm_map, static=args.static)
     if args.frames is not None:
         if args.frames < 2:
@@ -114,12 +114,14 @@ def run_retarget_command(args) -> int:
     if out.resolve() == src or src.parent == out.resolve() and src.name in _OUTPUT_NAMES:
         raise ValueError(f"--out {out} would overwrite the input {args.motion}")
     robot = load_robot(args.robot, args.joint_map)
+    print(f"jaxmocap retarget: mapping {len(motion.timestamps)} frames onto {args.robot} ({args.method}; the "
+          "first call compiles the solver, typically 30-60 s) ...", flush=True)  # fmt: skip
     result = retarget.to_robot(motion, robot, method=args.method)
     _prepare(out, args.force)
     summary = write_retarget_outputs(out, motion, result, robot, args.rate, video=not args.no_video)
     summary["robot"] = str(args.robot)
     summary["motion"] = str(args.motion)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "summary.json", summary)
     print(f"jaxmocap retarget: {summary['frames']} frames onto {summary['robot']} ({args.method}) -> {out}")
     print(f"  TCP error mean {summary['tcp_err_mm_mean']:.1f} mm, max {summary['tcp_err_mm_max']:.1f} mm; "
           f"joint error {summary['joint_err_deg_mean']:.2f} deg; reachable {100 * summary['reachable_frac']:.0f} %")  # fmt: skip
@@ -163,11 +165,15 @@ def write_retarget_outputs(out: pathlib.Path, motion, result, robot, rate: float
         t_ctrl, q_ctrl = np.asarray(traj.times), np.asarray(traj.q)
     else:
         t_ctrl, q_ctrl = t, np.asarray(result.q)
-    np.savez(out / "robot_trajectory.npz", joint_names=np.asarray(names), t=t, q=result.q, t_control=t_ctrl,
+    from ._demo import atomic_path
+
+    with atomic_path(out / "robot_trajectory.npz") as tmp:
+        np.savez(tmp, joint_names=np.asarray(names), t=t, q=result.q, t_control=t_ctrl,
              q_control=q_ctrl, tcp=result.tcp, targets=result.targets, tcp_error=result.tcp_error,
-             joint_error=result.joint_error, reachable=result.reachable)  # fmt: skip
-    np.savetxt(out / "robot_trajectory.csv", np.column_stack([t_ctrl, q_ctrl]), delimiter=",",
-               header=",".join(["time_s", *names]), comments="", fmt="%.9g")  # fmt: skip
+                 joint_error=result.joint_error, reachable=result.reachable)  # fmt: skip
+    with atomic_path(out / "robot_trajectory.csv") as tmp:
+        np.savetxt(tmp, np.column_stack([t_ctrl, q_ctrl]), delimiter=",",
+                   header=",".join(["time_s", *names]), comments="", fmt="%.9g")  # fmt: skip
     arms = list(result.arm_names)
     err_header = ["time_s"] + [f"{a}_tcp_err_m" for a in arms] + [f"{a}_joint_err_rad" for a in arms] + \
         [f"{a}_reachable" for a in arms]  # fmt: skip

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import pathlib
 
 
@@ -40,7 +39,7 @@ def run_track(args) -> int:
     import jax.random as jr
 
     from ._capture import _model_for_recording, track
-    from ._demo import _prepare, _tracking_errors, _write_tracking
+    from ._demo import _prepare, _tracking_errors, _write_tracking, write_json
     from ._recording import open_recording
     from .tracker import TrackerConfig
 
@@ -64,7 +63,7 @@ def run_track(args) -> int:
         gt = GroundTruth(gt.fps, gt.joint_names, gt.joints_left_cam[:n], gt.arm_angles[:n],
                          gt.shoulder_offsets[:n], gt.hand_visible[:n])  # fmt: skip
         summary["errors"] = {k: v for k, v in _tracking_errors(res, gt).items() if not k.endswith("per_frame")}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "summary.json", summary)
     print(f"jaxmocap track: {summary['frames']} frames -> {out}")
     if "errors" in summary:
         e = summary["errors"]
