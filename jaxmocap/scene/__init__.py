@@ -4,7 +4,9 @@ The generator renders a person performing a motion (a mocap file or a built-in) 
 head-mounted stereo rig, with a body that is deliberately not the tracker's model (round cones,
 ellipsoids, an elliptic-cylinder torso; mismatch levels ``none``, ``mild``, ``strong``), a cluttered
 room, changing illumination, optical blur and sensor noise, and writes the ground truth of its own
-body. ``jaxmocap render`` is the command (:func:`add_render_parser`, :func:`run_render`).
+body; faults (:class:`Fault`: a hidden hand, the person out of view, black or saturated
+frames, a lighting step) can be injected into frame ranges. ``jaxmocap render`` is the command
+(:func:`add_render_parser`, :func:`run_render`).
 """
 
 from ._background import Room as Room, make_room as make_room, render_room as render_room
@@ -25,6 +27,12 @@ from ._body import (
     torso_yaw as torso_yaw,
 )
 from ._command import add_render_parser as add_render_parser, run_render as run_render
+from ._faults import (
+    FAULT_KINDS as FAULT_KINDS,
+    Fault as Fault,
+    check_faults as check_faults,
+    parse_fault as parse_fault,
+)
 from ._generate import (
     FrameLayers as FrameLayers,
     RenderSummary as RenderSummary,

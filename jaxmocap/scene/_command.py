@@ -68,6 +68,15 @@ def add_render_parser(subparsers) -> argparse.ArgumentParser:
         metavar="NAME|FILE",
         help="marker-set mapping of a mocap file (default: picked from the file's names)",
     )
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="KIND:START[:STOP][,key=value]",
+        help="inject a fault into frames START..STOP-1 (repeatable): hide_hand (key hand=left|"
+        "right|both), leave_view, black, saturated, lighting_step (keys gain=, offset=; no STOP: "
+        "to the end); e.g. hide_hand:15:25,hand=right",
+    )
     p.add_argument("--video", action="store_true", help="write left.mp4/right.mp4 instead of PNGs")
     p.add_argument("--force", action="store_true", help="write into an existing, non-empty folder")
     p.set_defaults(func=run_render)
@@ -76,6 +85,7 @@ def add_render_parser(subparsers) -> argparse.ArgumentParser:
 
 def run_render(args) -> int:
     """Run ``jaxmocap render``; bad input raises ValueError, FileNotFoundError, FileExistsError."""
+    from ._faults import parse_fault
     from ._generate import SceneConfig, render_recording
 
     motion = args.motion
@@ -95,6 +105,7 @@ def run_render(args) -> int:
         motion_blur=args.motion_blur,
         distance=args.distance,
         height=getattr(args, "height", None),
+        faults=tuple(parse_fault(f) for f in getattr(args, "fault", None) or ()),
     )
     t0 = time.perf_counter()
     summary = render_recording(

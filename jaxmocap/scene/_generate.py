@@ -16,6 +16,9 @@ Pipeline (:func:`make_scene`, then :meth:`Scene.frame` per frame, :meth:`Scene.g
    remapping (if the rig has any), a time-varying illumination (global gain, colour cast, moving
    light direction), vignetting, a Gaussian optical blur, sensor noise; optional motion blur
    (three sub-frame renders averaged).
+   Faults (``SceneConfig.faults``, :mod:`._faults`) act on their frames: an occluder over a
+   hand's silhouette before post-processing, the empty room instead of the person, a lighting
+   step in the gain, all-black or all-white frames after it.
 4. Ground truth: the generator's joint centres in the left camera frame; the tracker's arm
    angles and shoulder offsets fitted to them by :func:`jaxmocap._fit.fit_upper_body` with the
    tracker's default dimensions for the subject's height and the torso rotation as base
@@ -33,6 +36,8 @@ import json
 import math
 import os
 import pathlib
+import shutil
+import tempfile
 import time
 from typing import NamedTuple
 
@@ -65,6 +70,7 @@ from ._body import (
     pose_body,
     torso_yaw,
 )
+from ._faults import Fault, check_faults, fault_metadata
 from ._motions import builtin_marker_set, builtin_motion, is_builtin
 from ._raster import (
     Buffers,
@@ -134,6 +140,9 @@ class SceneConfig(NamedTuple):
     """Optical blur (Gaussian sigma, pixels)."""
     rig: StereoRig | None = None
     """The stereo rig (left camera as reference); default :func:`armar_head_rig`."""
+    faults: tuple[Fault, ...] = ()
+    """Faults injected into frame ranges (:class:`jaxmocap.scene.Fault`: a hidden hand, the
+    person out of view, black or saturated frames, a lighting step); none by default."""
 
 
 class FrameLayers(NamedTuple):
@@ -389,6 +398,7 @@ class Scene:
         self._buffers: tuple[Buffers, Buffers] = (make_buffers(views[0]), make_buffers(views[1]))
         self._vignette = _vignette(views[0].width, views[0].height)
         self._noise = self._noise_pools()
+        self.faults: tuple[Fault, ...] = tuple(config.faults)
 
     def _noise_pools(self, pools: int = 3, margin: int = 32):
         rng = np.random.default_rng([int(self.config.seed), 99])
@@ -398,7 +408,35 @@ class Scene:
 
     # -- rendering
 
-    def _composite(self, cam: int, k: int, *, full_frame: bool = False, layers: bool = False):
+    def _empty(self, cam: int) -> np.ndarray:
+        """The room without the person (camera ``cam``), before post-processing."""
+        view = self.views[cam]
+        img = self.backgrounds[cam].copy()
+        if view.maps is not None:
+            img = cv2.remap(
+                img, view.maps[0], view.maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
+        return img
+
+    def _cover(self, img: np.ndarray, box, covered: np.ndarray, fault: Fault) -> None:
+        """Paint the occluder of a ``hide_hand`` fault over ``covered`` (inside ``box``), dilated."""
+        v0, v1, u0, u1 = box
+        mask = np.zeros(img.shape[:2], np.uint8)
+        mask[v0:v1, u0:u1] = covered
+        if fault.margin > 0:
+            size = 2 * int(fault.margin) + 1
+            mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
+        img[mask > 0] = np.asarray(fault.colour, np.uint8)
+
+    def _composite(
+        self,
+        cam: int,
+        k: int,
+        *,
+        full_frame: bool = False,
+        layers: bool = False,
+        cover: tuple[tuple[Fault, tuple[int, ...]], ...] = (),
+    ):
         view, buf = self.views[cam], self._buffers[cam]
         subs = [(k, k, 0.0)]
         if self.config.motion_blur and self.num_frames > 1:
@@ -418,7 +456,16 @@ class Scene:
             box = rasterize(view, prims, light, buf, full_frame=full_frame)
             if layers and w == 0.0:
                 lab, dep = buf.label.copy(), buf.depth.copy()
-            imgs.append(compose(self.backgrounds[cam], buf, box, self.table))
+            covered = []
+            if box is not None:  # the covered silhouettes, before compose clears the buffers
+                v0, v1, u0, u1 = box
+                for fault, parts in cover:
+                    covered.append((fault, np.isin(buf.label[v0:v1, u0:u1], parts)))
+            sub_img = compose(self.backgrounds[cam], buf, box, self.table)
+            for fault, m in covered:
+                if m.any():
+                    self._cover(sub_img, box, m, fault)
+            imgs.append(sub_img)
         img = imgs[0] if len(imgs) == 1 else np.rint(np.mean(imgs, axis=0)).astype(np.uint8)
         if view.maps is not None:
             img = cv2.remap(
@@ -431,8 +478,21 @@ class Scene:
                 )
         return img, lab, dep
 
-    def _post(self, img: np.ndarray, cam: int, k: int, rng: np.random.Generator) -> np.ndarray:
+    def _post(
+        self,
+        img: np.ndarray,
+        cam: int,
+        k: int,
+        rng: np.random.Generator,
+        steps: tuple[Fault, ...] = (),
+    ) -> np.ndarray:
         gain = np.diag(self.gain[k] * self.colour_cast[k])
+        if steps:  # lighting steps: v -> gain * v + offset, one after the other
+            m = np.concatenate([gain, np.zeros((3, 1))], axis=1)
+            for f in steps:
+                m = float(f.gain) * m
+                m[:, 3] += float(f.offset)
+            gain = m
         img = cv2.transform(img, gain)
         img = cv2.multiply(img, self._vignette, scale=1.0 / 255.0)
         sigma = self.config.blur_sigma
@@ -450,7 +510,8 @@ class Scene:
         return img
 
     def frame(self, k: int, *, full_frame: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """The stereo pair of frame ``k``: (left, right) RGB uint8 (H, W, 3).
+        """The stereo pair of frame ``k``: (left, right) RGB uint8 (H, W, 3), with the scene's
+        faults of this frame applied (:mod:`jaxmocap.scene._faults`).
 
         ``full_frame`` casts every primitive over the whole image instead of its pixel box (the
         naive peer of the benchmark; the images are identical).
@@ -458,14 +519,32 @@ class Scene:
         if not (0 <= k < self.num_frames):
             raise IndexError(f"frame {k} out of range [0, {self.num_frames})")
         rng = np.random.default_rng([int(self.config.seed), int(k)])
+        active = [f for f in self.faults if f.active(k)]
+        kinds = {f.kind for f in active}
+        hands = ("l_hand", "r_hand")
+        cover = tuple(
+            (f, tuple(PART[hands[a]] for a in f.arms())) for f in active if f.kind == "hide_hand"
+        )
+        steps = tuple(f for f in active if f.kind == "lighting_step")
         out = []
         for cam in (0, 1):
-            img, _, _ = self._composite(cam, k, full_frame=full_frame)
-            out.append(self._post(img, cam, k, rng))
+            if "leave_view" in kinds:
+                img = self._empty(cam)
+            else:
+                img, _, _ = self._composite(cam, k, full_frame=full_frame, cover=cover)
+            img = self._post(img, cam, k, rng, steps)
+            for f in active:  # blank frames replace everything, in the order of the faults
+                if f.kind == "black":
+                    img = np.zeros_like(img)
+                elif f.kind == "saturated":
+                    img = np.full_like(img, 255)
+            out.append(img)
         return out[0], out[1]
 
     def layers(self, k: int, *, full_frame: bool = False) -> FrameLayers:
         """Label, depth and clean colour images of frame ``k`` (no lighting change or noise).
+
+        The layers are those of the scene without its faults.
 
         ``full_frame`` casts every primitive over the whole image (the slow reference for the
         pixel boxes; the result must be identical).
@@ -519,6 +598,8 @@ class Scene:
                 lab, _ = first_hits(self.camera_primitives(cam, k), pc[k])
                 inside[k] &= lab == want
             vis &= inside
+        for f in self.faults:
+            vis[f.start : f.end(self.num_frames), list(f.arms())] = False
         return vis
 
     def ground_truth(self) -> GroundTruth:
@@ -571,6 +652,7 @@ class Scene:
             "camera_pitch_deg": float(self.config.camera_pitch_deg),
             "colours_rgb": {k: [int(c) for c in v] for k, v in self.colours.items()},
             "parts": list(PARTS),
+            "faults": [fault_metadata(f) for f in self.faults],
         }
 
 
@@ -623,6 +705,7 @@ def make_scene(
         else (1.75 if rec.format == "builtin" else estimate_height(points, present))
     )
 
+    config = config._replace(faults=check_faults(config.faults, int(points.shape[0])))
     shape = body_shape(height, config.mismatch, rng=rng, short_sleeves=config.short_sleeves)
     dirs = arm_directions_from_points(points)
     times = np.arange(points.shape[0]) / fps_out
@@ -713,13 +796,41 @@ def render_recording(
     """Render a scene into a recording folder (calib.yaml, left/ right/ or mp4, gt.npz, scene.json).
 
     An existing non-empty folder is refused unless ``force`` (then files are written into it).
+    A new (or empty) output folder is written under a temporary hidden name next to it
+    (``.NAME.partial-XXXX``) and renamed to ``out`` only when every file is complete, so an
+    interrupted render never leaves a folder that looks like a finished recording (the
+    temporary folder is removed on an exception or Ctrl-C; a killed process leaves only it).
+    With ``force`` into a non-empty folder the files are written in place.
     """
     out = pathlib.Path(out)
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
         raise FileExistsError(
             f"output folder exists and is not empty: {out} (use --force to write into it)"
         )
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"output path exists and is not a folder: {out}")
     scene = make_scene(motion, config, num_frames=num_frames, fps=fps, marker_set=marker_set)
+    fresh = not out.exists() or not any(out.iterdir())
+    if fresh:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        target = pathlib.Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    else:
+        target = out
+    try:
+        spent = _write_scene(scene, target, video=video, force=force or fresh)
+        if fresh:
+            if out.exists():
+                out.rmdir()  # empty (checked above); a file that appeared since makes this fail
+            os.rename(target, out)
+    except BaseException:
+        if fresh and target.exists():
+            shutil.rmtree(target)  # our own temporary folder, never the user's
+        raise
+    return RenderSummary(out, scene.num_frames, scene.fps, spent, scene)
+
+
+def _write_scene(scene: Scene, out: pathlib.Path, *, video: bool, force: bool) -> float:
+    """Write a scene's frames, ground truth and scene.json; returns the rendering time (s)."""
     spent = 0.0
     with RecordingWriter(out, scene.rig, scene.fps, video=video, force=force) as writer:
         for k in range(scene.num_frames):
@@ -729,5 +840,7 @@ def render_recording(
             writer.add(left, right)
         writer.set_ground_truth(scene.ground_truth())
     meta = out / "scene.json"
-    meta.write_text(json.dumps(scene.metadata(), indent=2) + "\n")
-    return RenderSummary(out, scene.num_frames, scene.fps, spent, scene)
+    tmp = out / ".scene.json.partial"
+    tmp.write_text(json.dumps(scene.metadata(), indent=2) + "\n")
+    os.replace(tmp, meta)
+    return spent
