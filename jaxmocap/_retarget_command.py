@@ -173,7 +173,7 @@ def write_retarget_outputs(out: pathlib.Path, motion, result, robot, rate: float
                  joint_error=result.joint_error, reachable=result.reachable)  # fmt: skip
     with atomic_path(out / "robot_trajectory.csv") as tmp:
         np.savetxt(tmp, np.column_stack([t_ctrl, q_ctrl]), delimiter=",",
-                   header=",".join(["time_s", *names]), comments="", fmt="%.9g")  # fmt: skip
+                   header=",".join(["time_s", *names]), comments="", fmt="%.17g")  # fmt: skip
     arms = list(result.arm_names)
     err_header = ["time_s"] + [f"{a}_tcp_err_m" for a in arms] + [f"{a}_joint_err_rad" for a in arms] + \
         [f"{a}_reachable" for a in arms]  # fmt: skip

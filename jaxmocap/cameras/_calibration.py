@@ -44,6 +44,11 @@ def _open_for_reading(path: pathlib.Path) -> cv2.FileStorage:
 
 
 def _node(fs: cv2.FileStorage, path: pathlib.Path, name: str):
+    if not fs.root().isMap():  # e.g. a YAML file holding a bare scalar or list (getNode asserts then)
+        raise ValueError(
+            f"{path}: not a stereo calibration: the top level must be a mapping of "
+            f"{', '.join(CALIBRATION_FIELDS)}"
+        )
     node = fs.getNode(name)
     if node.empty() or node.isNone():
         raise ValueError(

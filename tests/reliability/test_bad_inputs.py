@@ -232,6 +232,8 @@ CASES = [
     Case("calib-K-shape", "calib",
          _calib("K1: !!opencv-matrix\n   rows: 3\n   cols: 3", "K1: !!opencv-matrix\n   rows: 1\n   cols: 9"),
          ValueError, r"field 'K1' must be a 3x3 camera matrix; got shape \(1, 9\)"),
+    Case("calib-bare-scalar", "calib", lambda tmp: b"-", ValueError,
+         "top level must be a mapping"),
     Case("calib-string-width", "calib", _calib("image_width: 640", 'image_width: "wide"'), ValueError,
          "field 'image_width' must be a positive integer"),
     Case("calib-damaged-matrix", "calib", _calib("   dt: d\n", "", 1), ValueError,
