@@ -84,6 +84,10 @@ def _tracking_errors(res, gt) -> dict:
     }
 
 
+SETTLE_TAU = 3.0
+"""Length of the demo's DMP rollouts in units of tau (the demonstration's duration)."""
+
+
 def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
     """Learn a DMP from the tracked right-hand path and reach a goal 10 cm further out."""
     import dmp
@@ -93,15 +97,17 @@ def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
     hand = res.joints[:, 6].astype(np.float64)
     t = np.arange(len(hand)) / res.fps
     model = dmp.learn_dmp(t, hand, num_basis=min(30, len(hand) // 2))
-    # the DMP's phase is 0.01 at t = tau (the demonstration's duration); it settles on the goal
-    # shortly after, so the rollout runs to 1.5 tau
-    steps = int(1.5 * len(hand))
+    # the DMP's phase is 0.01 at t = tau (the demonstration's duration). A tracked clip seldom
+    # ends at rest (the wave is cut mid-motion), so the transformation system still carries the
+    # clip's final velocity at tau and settles on the goal over the next tau or two: the rollout
+    # runs to SETTLE_TAU tau and the goal error is taken there
+    steps = int(SETTLE_TAU * len(hand))
     demo = dmp.rollout(model, num_steps=len(hand), dt=1.0 / res.fps)
     goal = hand[-1] + np.array([0.10, -0.05, 0.0])
     reach = dmp.rollout(model, goal=goal, num_steps=steps, dt=1.0 / res.fps)
     y_demo, y_new = np.asarray(demo.y), np.asarray(reach.y)
     rows = np.concatenate([np.asarray(reach.t)[:, None], y_new], axis=1)
-    np.savetxt(out / "dmp_reach.csv", rows, delimiter=",", header="time_s,x_m,y_m,z_m", comments="", fmt="%.6g")
+    np.savetxt(out / "dmp_reach.csv", rows, delimiter=",", header="time_s,x_m,y_m,z_m", comments="", fmt="%.9g")
     plt = _plots._mpl()
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
     for k, name in enumerate("xyz"):
@@ -118,6 +124,8 @@ def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
     return {
         "reproduction_rmse_mm": float(np.sqrt(np.mean((y_demo[: len(hand)] - hand) ** 2)) * 1000),
         "new_goal_err_mm": float(np.linalg.norm(y_new[-1] - goal) * 1000),
+        "new_goal_err_mm_at_tau": float(np.linalg.norm(y_new[len(hand) - 1] - goal) * 1000),
+        "rollout_tau": SETTLE_TAU,
         "variant": model.variant,
     }
 
@@ -221,7 +229,7 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
     print(f"  retarget   ARMAR-IIIb  TCP max {r['tcp_err_mm_max']:.1f} mm, mean joint error "
           f"{r['joint_err_deg_mean']:.2f} deg, reachable {100 * r['reachable_frac']:.0f} %")
     print(f"  dmp        reproduction {d['reproduction_rmse_mm']:.2f} mm RMSE, new goal reached within "
-          f"{d['new_goal_err_mm']:.2f} mm at t = 1.5 tau")
+          f"{d['new_goal_err_mm']:.3f} mm at t = {d['rollout_tau']:g} tau")
     print(f"  speed      tracking {t['frames_per_s']:.1f} frames/s after compilation "
           f"(render {timings['render_s']:.1f} s, track {timings['track_s']:.1f} s incl. compile, "
           f"retarget {timings['retarget_s']:.1f} s)")

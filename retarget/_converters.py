@@ -40,6 +40,7 @@ take the recordings duck-typed (``names``, ``positions``, ``rotations``, ``skele
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -135,7 +136,12 @@ def _resolve(names: Sequence[str], name: str) -> int | None:
 
 def _segments_per_height() -> dict[str, float]:
     """MMM segment lengths per metre of body height (one forward kinematics, cached)."""
-    return mmm_model(1.0, dtype=_default_dtype()).segment_lengths()
+    return dict(_segments_per_height_cached())
+
+
+@functools.lru_cache(maxsize=1)
+def _segments_per_height_cached() -> tuple[tuple[str, float], ...]:
+    return tuple((k, float(v)) for k, v in mmm_model(1.0, dtype=_default_dtype()).segment_lengths().items())
 
 
 _ARM_SEGMENTS = {"left": ("left_upper_arm", "left_forearm", "left_hand"),
@@ -209,9 +215,14 @@ def tcp_targets_from_points(
     q[:, [model.tree.joint_index(n) for n in m.joint_names]] = m.joint_angles
     out = {}
     root = root_transforms(m)
-    for side, pts in arm_points.items():
+    for side in arm_points:
         if side not in _SIDES:
             raise ValueError(f"arm_points keys must be 'left' or 'right', got {side!r}")
+    # every shoulder and hand in one forward-kinematics call (one compilation of the MMM tree)
+    names = [n for side in arm_points for n in (_MMM_ARM[side][0], _MMM_ARM[side][3])]
+    fk = np.asarray(frame_positions(model.tree, jnp.asarray(q, dtype), tuple(names)))
+    fk_of = {n: fk[:, k] for k, n in enumerate(names)}
+    for side, pts in arm_points.items():
         pts = np.asarray(pts, dtype=np.float64)
         if pts.shape != (len(m.timestamps), 3, 3):
             raise ValueError(
@@ -222,11 +233,11 @@ def tcp_targets_from_points(
             continue
         l_subject = float(np.nanmedian(lengths))
         l_mmm = _mmm_unit_arm_length(side) * m.model.height
-        sh = np.asarray(frame_positions(model.tree, jnp.asarray(q, dtype), (_MMM_ARM[side][0],)))[:, 0]
+        sh = fk_of[_MMM_ARM[side][0]]
         sh_world = np.einsum("tij,tj->ti", root[:, :3, :3], sh) + root[:, :3, 3]
         target = sh_world + (l_mmm / l_subject) * (pts[:, 2] - pts[:, 0])
         # frames where the hand or shoulder is missing fall back to the model's own hand
-        hand_fk = np.asarray(frame_positions(model.tree, jnp.asarray(q, dtype), (_MMM_ARM[side][3],)))[:, 0]
+        hand_fk = fk_of[_MMM_ARM[side][3]]
         hand_world = np.einsum("tij,tj->ti", root[:, :3, :3], hand_fk) + root[:, :3, 3]
         bad = ~np.all(np.isfinite(target), axis=-1)
         target[bad] = hand_world[bad]

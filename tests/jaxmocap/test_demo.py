@@ -25,6 +25,12 @@ def test_demo_quick_writes_everything(tmp_path, capsys):
     gt = np.load(out / "recording" / "gt.npz")
     elbow = np.linalg.norm(tracked["joints_left_cam"][:, [2, 5]] - gt["joints_left_cam"][:, [2, 5]], axis=-1)
     np.testing.assert_allclose(1000 * elbow.mean(), summary["elbow_err_mm_mean"], rtol=1e-5)
+    # the DMP reach settles on its new goal; recomputed from the written rollout, whose goal is the
+    # tracked right hand's last position moved by (+0.10, -0.05, 0) m
+    reach = np.loadtxt(out / "dmp_reach.csv", delimiter=",", skiprows=1)
+    goal = tracked["joints_left_cam"][-1, 6] + np.array([0.10, -0.05, 0.0])
+    err_mm = 1000 * np.linalg.norm(reach[-1, 1:] - goal)
+    assert err_mm < 1.0 and abs(err_mm - summary["dmp_goal_err_mm"]) < 0.01
     csv = np.loadtxt(out / "tracked.csv", delimiter=",", skiprows=1)
     assert csv.shape[0] == frames
     # the robot trajectory and the MMM motion
