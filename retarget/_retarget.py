@@ -48,8 +48,10 @@ from ._solve import (
     ArmKinematics,
     ArmSolution,
     SolverConfig,
-    _pure_position as _pure_position_error,
+    _mid_range,
+    _position_error,
     arm_tcp,
+    beyond_reach,
     escalate,
     solve_arm,
     solve_arms,
@@ -383,12 +385,22 @@ def retarget(
                              tcp_error=jnp.asarray(err),
                              reachable=jnp.asarray(err <= config.reach_tolerance))  # fmt: skip
     if config.check_reachability:
+        # retarget._solve._pure_position, staged over the frames that need it (under vmap its conds
+        # would run every branch): no solve beyond the reach bound, the start from the optimum
+        # first, the middle of the ranges only where that one misses
         reach = np.asarray(sols.reachable).copy()
         for a, kin in enumerate(kins):
             need = np.flatnonzero(~reach[:, a])
-            for part, rows in _row_chunks(need):
-                ok = _reach_batch(config, kin, problem.targets[rows, a], sols.q[rows, a])
-                reach[part, a] = np.asarray(ok)[: len(part)]
+            if len(need):
+                far = np.asarray(jax.vmap(lambda t, k=kin: beyond_reach(k, t, config.reach_tolerance))(
+                    problem.targets[need, a]))  # fmt: skip
+                need = need[~far]
+            for start in ("solution", "middle"):
+                for part, rows in _row_chunks(need):
+                    q0 = sols.q[rows, a] if start == "solution" else jnp.broadcast_to(_mid_range(kin), sols.q[rows, a].shape)
+                    ok = _reach_batch(config, kin, problem.targets[rows, a], q0)
+                    reach[part, a] = np.asarray(ok)[: len(part)]
+                need = need[~reach[need, a]]
         sols = sols._replace(reachable=jnp.asarray(reach))
     return _assemble(robot, problem, sols, method)
 
@@ -421,7 +433,7 @@ def _escalate_batch(config, kin, refs, targets, weights, qs, steps):
 
 @eqx.filter_jit
 def _reach_batch(config, kin, targets, starts):
-    fn = lambda t, q0: _pure_position_error(kin, t, q0, config) <= config.reach_tolerance  # noqa: E731
+    fn = lambda t, q0: _position_error(kin, t, q0, config) <= config.reach_tolerance  # noqa: E731
     return jax.vmap(fn)(targets, starts)
 
 

@@ -49,7 +49,7 @@ import numpy as np
 import optimistix as optx
 from jaxtyping import Array, Bool, Float, Int
 
-from ._chain import SerialChain, chain_tcp, grid_tcps
+from ._chain import SerialChain, _mm, _mv, _rodrigues, chain_tcp, grid_tcps
 from ._similarity import residuals, similarity
 
 
@@ -259,7 +259,9 @@ def _no_verbose(**kwargs):
 class BoundedLevenbergMarquardt(optx.AbstractGaussNewton):
     """Levenberg-Marquardt with bounds and paper B's termination, as an optimistix solver.
 
-    Stops when ``S'(sigma) = |s|^2 < eps1`` or the next step ``|rho| < eps2``.
+    Stops when ``S'(sigma) = |s|^2 < eps1`` or the next step ``|rho| < eps2``, or (``stop_below``,
+    a traced value, 0 = off) as soon as ``S'(sigma) < stop_below``: a caller that only asks whether
+    a level is reached needs no more (accepted LM steps only lower ``S'``).
     """
 
     rtol: float
@@ -270,9 +272,10 @@ class BoundedLevenbergMarquardt(optx.AbstractGaussNewton):
     verbose: Callable
     eps1: float = eqx.field(static=True)
     eps2: float = eqx.field(static=True)
+    stop_below: Array
 
     def __init__(self, lower, upper, *, mode: str = "project", eps1: float = 1e-14,
-                 eps2: float = 1e-9, tau: float = 1e-3):  # fmt: skip
+                 eps2: float = 1e-9, tau: float = 1e-3, stop_below=0.0):  # fmt: skip
         self.rtol = 0.0
         self.atol = 0.0
         self.norm = optx.max_norm
@@ -281,11 +284,13 @@ class BoundedLevenbergMarquardt(optx.AbstractGaussNewton):
         self.verbose = _no_verbose
         self.eps1 = float(eps1)
         self.eps2 = float(eps2)
+        self.stop_below = jnp.asarray(stop_below)
 
     def terminate(self, fn, y, args, options, state, tags):
         s_prime = jnp.sum(state.f_info.residual**2)
         step = jnp.sqrt(jnp.sum((state.y_eval - y) ** 2))
-        done = jnp.invert(state.first_step) & ((s_prime < self.eps1) | (step < self.eps2))
+        small = (s_prime < self.eps1) | (s_prime < self.stop_below)
+        done = jnp.invert(state.first_step) & (small | (step < self.eps2))
         return done, optx.RESULTS.successful
 
 
@@ -301,6 +306,7 @@ def bounded_least_squares(
     eps2: float = 1e-9,
     max_steps: int = 100,
     tau: float = 1e-3,
+    stop_below: float | Array = 0.0,
 ) -> tuple[Float[Array, " n"], Int[Array, ""]]:
     """Minimise |fn(y, args)|^2 subject to lower <= y <= upper with bounded LM.
 
@@ -311,6 +317,7 @@ def bounded_least_squares(
         lower, upper: bounds (+-inf allowed; ``bounds="sin"`` treats infinite ones as free).
         bounds: ``"project"``, ``"active_set"`` or ``"sin"``.
         eps1, eps2, max_steps, tau: termination and damping (see :class:`SolverConfig`).
+        stop_below: also stop once ``|fn|^2 < stop_below`` (may be traced; 0: off).
 
     Returns:
         (y, number of LM steps).
@@ -326,11 +333,12 @@ def bounded_least_squares(
 
         u0 = jnp.where(finite, jnp.arcsin(jnp.clip((y0 - mid) / half, -1.0, 1.0)), y0)
         inf = jnp.full_like(y0, jnp.inf)
-        solver = BoundedLevenbergMarquardt(-inf, inf, mode="none", eps1=eps1, eps2=eps2, tau=tau)
+        solver = BoundedLevenbergMarquardt(-inf, inf, mode="none", eps1=eps1, eps2=eps2, tau=tau,
+                                           stop_below=stop_below)  # fmt: skip
         sol = optx.least_squares(lambda u, a: fn(to_y(u), a), solver, u0, args,
                                  max_steps=max_steps, throw=False)  # fmt: skip
         return jnp.clip(to_y(sol.value), lower, upper), sol.stats["num_steps"]
-    solver = BoundedLevenbergMarquardt(lower, upper, mode=bounds, eps1=eps1, eps2=eps2, tau=tau)
+    solver = BoundedLevenbergMarquardt(lower, upper, mode=bounds, eps1=eps1, eps2=eps2, tau=tau, stop_below=stop_below)
     sol = optx.least_squares(fn, solver, y0, args, max_steps=max_steps, throw=False)
     return jnp.clip(sol.value, lower, upper), sol.stats["num_steps"]
 
@@ -364,10 +372,53 @@ def _grid_sum(terms: Array) -> Array:
     return out
 
 
+def _split_grid(kin: ArmKinematics, values: Float[Array, "n 3"]) -> tuple[Array, Array, Array]:
+    """The candidate grid split in the middle: ``(rot [A, 3, 3], pos [A, 3], pts [3, B])`` with
+    ``TCP[a * B + b] = rot[a] @ pts[:, b] + pos[a]``.
+
+    The first ``s = n // 2`` joints give ``A = 3^s`` rigid transforms (composed forwards), the
+    others ``B = 3^(n-s)`` points in joint s-1's moved frame (:func:`retarget._chain.grid_tcps` of
+    the sub-chain, from the tip backwards). Transforming the whole grid layer by layer instead
+    spent its time on the large intermediate layers (measured 2-4x slower per frame).
+    """
+    chain = kin.chain
+    s = chain.num_joints // 2
+    dtype = values.dtype
+    rot = jnp.eye(3, dtype=dtype)[None]  # index over joints 0..k-1, joint 0 most significant
+    pos = jnp.zeros((1, 3), dtype)
+    for k in range(s):
+        f, axis, v = chain.fixed[k], chain.axes[k], values[k]
+        pos = pos + _mv(rot, f[:3, 3])
+        rot = _mm(rot, f[:3, :3])
+        m = rot.shape[0]
+        if chain.prismatic[k]:
+            pos = (pos[:, None, :] + v[None, :, None] * _mv(rot, axis)[:, None, :]).reshape(3 * m, 3)
+            rot = jnp.broadcast_to(rot[:, None], (m, 3, 3, 3)).reshape(3 * m, 3, 3)
+        else:
+            rot = _mm(rot[:, None], _rodrigues(axis, v)[None]).reshape(3 * m, 3, 3)
+            pos = jnp.broadcast_to(pos[:, None, :], (m, 3, 3)).reshape(3 * m, 3)
+    tail = SerialChain(fixed=chain.fixed[s:], axes=chain.axes[s:], tip=chain.tip, prismatic=chain.prismatic[s:])
+    return rot, pos, grid_tcps(tail, values[s:])
+
+
 def factored_candidate_tcps(kin: ArmKinematics, values: Float[Array, "n 3"]) -> Float[Array, "3 M"]:
     """TCP of every candidate of the grid ``values`` (3 per joint), exactly, without 3^n FKs
-    (:func:`retarget._chain.grid_tcps`)."""
-    return grid_tcps(kin.chain, values)
+    (:func:`_split_grid`)."""
+    rot, pos, pts = _split_grid(kin, values)
+    tcp = (rot[:, :, 0, None] * pts[None, None, 0] + rot[:, :, 1, None] * pts[None, None, 1]
+           + rot[:, :, 2, None] * pts[None, None, 2] + pos[:, :, None])  # (A, 3, B)  # fmt: skip
+    return jnp.moveaxis(tcp, 1, 0).reshape(3, -1)
+
+
+def _candidate_sq_distances(kin: ArmKinematics, values: Float[Array, "n 3"], target: Array) -> Float[Array, "A B"]:
+    """|TCP - target|^2 of every candidate, [A, B] (flat index a * B + b), without forming the TCPs:
+    with ``g = pos[a] - target`` and ``rot[a]`` orthonormal,
+    ``|rot p + g|^2 = |p|^2 + |g|^2 + 2 (rot^T g) . p`` (3 multiply-adds per candidate)."""
+    rot, pos, pts = _split_grid(kin, values)
+    g = pos - target
+    u = jnp.sum(rot * g[:, :, None], axis=1)  # rot^T g, (A, 3)
+    cross = u[:, 0, None] * pts[None, 0] + u[:, 1, None] * pts[None, 1] + u[:, 2, None] * pts[None, 2]
+    return jnp.sum(pts * pts, axis=0)[None, :] + jnp.sum(g * g, axis=1)[:, None] + 2.0 * cross
 
 
 def candidate_scores(
@@ -389,13 +440,17 @@ def candidate_scores(
                                              tcp_weight))(cands, tcps)  # fmt: skip
         dist = jnp.sqrt(jnp.sum((ref[None, :] - cands) ** 2, axis=-1))
         return cands, s - dist, values, ref
-    tcps = factored_candidate_tcps(kin, values)  # [3, M]
     d = values - ref[:, None]  # [n, 3]
-    joint = _grid_sum(frame.weights[:, None] * d * d) / (n * math.pi**2)
-    dp = tcps - frame.target[:, None]
-    tcp = tcp_weight * jnp.sum(dp * dp, axis=0) / (3.0 * (2.0 * kin.length) ** 2)
-    dist = jnp.sqrt(_grid_sum(d * d))
-    return None, 2.0 - joint - tcp - dist, values, ref
+    h = n // 2  # the split of _split_grid: separable sums as [A, 1] + [1, B]
+
+    def split_sum(terms):
+        head = _grid_sum(terms[:h]) if h else jnp.zeros(1, terms.dtype)
+        return head[:, None] + _grid_sum(terms[h:])[None, :]
+
+    joint = split_sum(frame.weights[:, None] * d * d) / (n * math.pi**2)
+    tcp = tcp_weight * _candidate_sq_distances(kin, values, frame.target) / (3.0 * (2.0 * kin.length) ** 2)
+    dist = jnp.sqrt(split_sum(d * d))
+    return None, (2.0 - joint - tcp - dist).reshape(-1), values, ref
 
 
 def initial_estimate(
@@ -433,20 +488,53 @@ def initial_estimate(
 # ----------------------------------------------------------------------------- the solve
 
 
+def reach_bound(kin: ArmKinematics) -> tuple[Array, Array]:
+    """(centre, radius): no configuration puts the TCP farther than ``radius`` from ``centre`` (the
+    first joint's origin). Each revolute joint turns about an axis through its frame origin, so the
+    distance between consecutive joint origins (and from the last to the tip) is fixed and the
+    triangle inequality bounds the reach; a prismatic joint leaves it unbounded (inf)."""
+    f = kin.chain.fixed
+    radius = jnp.sum(jnp.linalg.norm(f[1:, :3, 3], axis=-1)) + jnp.linalg.norm(kin.chain.tip)
+    if any(kin.chain.prismatic):
+        radius = jnp.asarray(jnp.inf, f.dtype)
+    return f[0, :3, 3], radius
+
+
+def beyond_reach(kin: ArmKinematics, target: Array, tol: float) -> Array:
+    """Whether ``target`` is provably more than ``tol`` away from every configuration (:func:`reach_bound`)."""
+    centre, radius = reach_bound(kin)
+    return jnp.sqrt(jnp.sum((target - centre) ** 2)) > radius + tol
+
+
+def _position_error(kin: ArmKinematics, target: Array, q0: Array, config: SolverConfig) -> Array:
+    """TCP distance a bounded pure-position LM (zero joint weights) reaches from ``q0``; it stops
+    early once within ``reach_tolerance`` (all the reachability check asks)."""
+    zero = jnp.zeros_like(q0)
+    args = (kin, q0, target, zero, 1.0)
+    # S' = |p - target|^2 / (12 l^2) here (tcp weight 1, joint weights 0); the factor keeps the
+    # early stop strictly inside the tolerance despite rounding
+    level = (config.reach_tolerance * (1.0 - 1e-9)) ** 2 / (12.0 * kin.length**2)
+    q, _ = bounded_least_squares(_arm_residuals, q0, args, kin.lower, kin.upper,
+                                 bounds="active_set", eps1=config.eps1, eps2=config.eps2,
+                                 max_steps=config.max_steps, tau=config.damping_tau, stop_below=level)  # fmt: skip
+    return jnp.sqrt(jnp.sum((arm_tcp(kin, q) - target) ** 2))
+
+
+def _mid_range(kin: ArmKinematics) -> Array:
+    return jnp.where(jnp.isfinite(kin.lower) & jnp.isfinite(kin.upper), 0.5 * (kin.lower + kin.upper), 0.0)
+
+
 def _pure_position(kin: ArmKinematics, target: Array, start: Array, config: SolverConfig) -> Array:
-    """Smallest TCP distance a bounded pure-position LM reaches from ``start`` and from the middle
-    of the joint ranges (two starts: a single local solve can stop in a local minimum)."""
-    zero = jnp.zeros_like(start)
-    mid = jnp.where(jnp.isfinite(kin.lower) & jnp.isfinite(kin.upper), 0.5 * (kin.lower + kin.upper), 0.0)
+    """Whether a bounded pure-position LM gets the TCP within ``reach_tolerance`` of ``target``
+    from ``start`` or, failing that, from the middle of the joint ranges (two starts: a single
+    local solve can stop in a local minimum). Targets beyond :func:`reach_bound` are not solved."""
+    tol = config.reach_tolerance
 
-    def one(q0):
-        args = (kin, q0, target, zero, 1.0)
-        q, _ = bounded_least_squares(_arm_residuals, q0, args, kin.lower, kin.upper,
-                                     bounds="active_set", eps1=config.eps1, eps2=config.eps2,
-                                     max_steps=config.max_steps, tau=config.damping_tau)  # fmt: skip
-        return jnp.sqrt(jnp.sum((arm_tcp(kin, q) - target) ** 2))
+    def solve():
+        ok = _position_error(kin, target, start, config) <= tol
+        return jax.lax.cond(ok, lambda: ok, lambda: _position_error(kin, target, _mid_range(kin), config) <= tol)
 
-    return jnp.min(jax.vmap(one)(jnp.stack([start, mid])))
+    return jax.lax.cond(beyond_reach(kin, target, tol), lambda: jnp.array(False), solve)
 
 
 def reachable(kin: ArmKinematics, target: Array, start: Array, error: Array, config: SolverConfig) -> Array:
@@ -454,8 +542,7 @@ def reachable(kin: ArmKinematics, target: Array, start: Array, error: Array, con
     tol = config.reach_tolerance
     if not config.check_reachability:
         return error <= tol
-    return jax.lax.cond(error <= tol, lambda: jnp.array(True),
-                        lambda: _pure_position(kin, target, start, config) <= tol)  # fmt: skip
+    return jax.lax.cond(error <= tol, lambda: jnp.array(True), lambda: _pure_position(kin, target, start, config))
 
 
 def solve_arm(

@@ -73,6 +73,7 @@ import numpy as np
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 
+from .._materialize import materialize
 from .._resampling import systematic_resample
 from ..cameras import StereoRig, project, triangulate
 from ..images import ImageFeatures, dilate
@@ -899,7 +900,8 @@ def step(
     obs = obs._replace(skin=_clean_skin(params, obs.skin))
     P = params.num_particles
     frame_ok = jnp.all(obs.valid)
-    tables = _tables(params, obs.skin)
+    # stored once (:mod:`jaxmocap._materialize`): every particle's boxes sample the tables
+    tables = materialize(_tables(params, obs.skin), params.gate)
     k_noise, k_res, k_seed = jax.random.split(key, 3)
 
     # 1. prediction

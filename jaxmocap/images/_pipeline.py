@@ -21,6 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Bool, Float, UInt8
 
+from .._materialize import materialize
 from ._colour import (
     ColourModel,
     check_rgb_image,
@@ -117,21 +118,30 @@ class ImagePipeline(eqx.Module):
 
 
 def _features(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> ImageFeatures:
+    # every stage's output is materialised (:mod:`jaxmocap._materialize`): fused into the next
+    # stage's filter taps, the colour tests would be recomputed per tap (5x slower)
+    witness = pipeline.gradient_saturation
     h, s, v = hsv_planes(image)
     skin = mask_from_planes(h, s, v, pipeline.skin)
     shirt = mask_from_planes(h, s, v, pipeline.shirt)
-    skin, shirt = jax.lax.optimization_barrier((skin, shirt))
-    figure = dilate(shirt, pipeline.dilation)
     gray = rgb_to_gray(image)
-    mag = gradient_magnitude(gray)
-    gradient = jnp.where(figure, jnp.minimum(mag / pipeline.gradient_saturation, 1.0), 0.0)
+    # one byte per pixel holds both colour tests, so that one fused loop computes the HSV planes
+    # (materialised separately, each mask would recompute them)
+    code = skin.astype(jnp.uint8) | (shirt.astype(jnp.uint8) << 1)
+    code, gray = materialize((code, gray), witness)
+    skin, shirt = (code & 1) > 0, (code & 2) > 0
     span = jnp.max(gray).astype(jnp.float32) - jnp.min(gray).astype(jnp.float32)
     valid = span >= pipeline.min_contrast
-    # The raw masks are outputs, so XLA materialises them once; masking them with ``valid`` here
-    # would let it fuse (and repeat) the HSV arithmetic into every tap of the dilation, 5-10x
-    # slower. Consumers read ``valid`` instead (an image without contrast has no skin anyway
-    # unless it is uniformly skin-coloured).
-    gradient = jnp.where(valid, gradient, 0.0).astype(jnp.float32)
+    figure = dilate(shirt, pipeline.dilation)
+    mag = gradient_magnitude(gray)
+    # one reciprocal, then products: a division by a broadcast scalar is rewritten to that in some
+    # fusions and not in others, which would make scan, vmap and single calls differ by an ulp
+    scale = 1.0 / pipeline.gradient_saturation
+    gradient = jnp.where(figure & valid, jnp.minimum(mag * scale, 1.0), 0.0)
+    # consumers sample the gradient map at particle contours inside loops: stored, not
+    # recomputed. The masks are left as computed where the image has no contrast (consumers
+    # read ``valid``; such an image has no skin unless it is uniformly skin-coloured).
+    gradient = materialize(gradient.astype(jnp.float32), witness)
     return ImageFeatures(skin=skin, shirt=shirt, gradient=gradient, valid=valid, gray=gray)
 
 
