@@ -3,9 +3,10 @@
 XLA:CPU fuses cheap elementwise producers into each of their consumers. For image filters that is
 a trap: a 9-tap filter whose input is an HSV colour test recomputes the colour test 9 times per
 pixel (measured: a 9x9 dilation of the shirt mask 5.1 ms instead of 0.9 ms on a 640x480 image).
-``lax.optimization_barrier`` does not stop it: XLA:CPU removes barriers before fusion. The
-operand of a conditional, however, is always materialised, and fusion does not cross into its
-branches.
+``lax.optimization_barrier`` does not stop it (XLA:CPU removes barriers before fusion), nor does
+a ``lax.cond`` once its predicate is a compile-time constant (a model closed over by ``jit``).
+The carry of a ``while_loop`` whose trip count the compiler cannot know is always materialised,
+and fusion does not cross into the loop body.
 """
 
 from __future__ import annotations
@@ -13,22 +14,32 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 from jax import lax
-from jaxtyping import Array, PyTree
+from jaxtyping import PyTree
 
 
-def materialize(tree: PyTree, witness: Array) -> PyTree:
-    """``tree``, computed once and stored (see the module docstring).
+@jax.custom_jvp
+def materialize(tree: PyTree) -> PyTree:
+    """``tree``, computed once and stored (see the module docstring); the values are unchanged.
 
-    Args:
-        tree: arrays to materialise.
-        witness: a runtime scalar that is not NaN (e.g. a model parameter). It must not carry a
-            vmapped axis: under ``vmap`` a batched predicate turns the conditional into a select,
-            which fuses again (still correct, just not faster). For a NaN witness the result is
-            zeros -- the identity in both branches would be simplified away, and with it the
-            boundary.
-
-    Returns:
-        ``tree`` (the same values).
+    The loop runs once (zero times if the first element of the first leaf is negative); its
+    body leaves the values as they are either way, so the trip count only hides the loop from
+    the compiler's simplifications. Derivatives pass straight through (it is the identity;
+    reverse mode could not go through a ``while_loop``).
     """
-    w = jnp.asarray(witness)
-    return lax.cond(w == w, lambda t: t, lambda t: jax.tree.map(jnp.zeros_like, t), tree)
+    leaves = jax.tree.leaves(tree)
+    if not leaves:
+        return tree
+    probe = jnp.ravel(leaves[0])[0]
+    trips = jnp.minimum(probe, 0).astype(jnp.int32) + 1
+
+    def body(carry):
+        i, t = carry
+        # a select the compiler cannot prove to be the identity (i is never negative)
+        return i + 1, jax.tree.map(lambda a: jnp.where(i < 0, jnp.zeros_like(a), a), t)
+
+    return lax.while_loop(lambda c: c[0] < trips, body, (jnp.int32(0), tree))[1]
+
+
+@materialize.defjvp
+def _materialize_jvp(primals, tangents):
+    return materialize(primals[0]), tangents[0]

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 from typing import NamedTuple
 
@@ -261,16 +262,22 @@ def _solve_frame(method: str, config: SolverConfig, kins, idx, weights, ref, pre
     return solve_arms(config, kins, frames, warm, _arm_solver(method))
 
 
-BATCH_CHUNK = 256
+BATCH_CHUNK = 64
 """Frames per compiled batch solve: every motion is solved in chunks of this many frames (the last
 padded by repeating its final frame), so one compilation serves motions of any length."""
 
 
 @eqx.filter_jit
 def _solve_chunk(method, config, kins, idx, weights, reference, prev, targets):
-    return jax.vmap(lambda r, p, t: _solve_frame(method, config, kins, idx, weights, r, p, t))(
-        reference, prev, targets
-    )
+    # one vmap over the frames per arm: vmapped over the arms as well, every arm would iterate as
+    # long as the slowest frame of either (measured: one arm often converges in a third of the steps)
+    sols = []
+    for a, (kin, i) in enumerate(zip(kins, idx)):
+        i = jnp.asarray(i)
+        sols.append(jax.vmap(lambda r, p, t, a=a, kin=kin, i=i: solve_arms(
+            config, (kin,), (ArmFrame(r[i], p[i], t[a], weights[a]),), None, _arm_solver(method)))(
+            reference, prev, targets))  # fmt: skip
+    return jax.tree.map(lambda *x: jnp.concatenate(x, axis=1), *sols)
 
 
 def _solve_batch(method, config, kins, idx, weights, reference, targets, chunk: int = BATCH_CHUNK):
@@ -460,7 +467,30 @@ class _OnlineState(NamedTuple):
     started: Array
 
 
-@eqx.filter_jit
+class _Static:
+    """The non-array part of the online step's constants as one hashable static argument: its hash
+    is computed once and equality tries identity first, so a call costs no walk over the robot."""
+
+    def __init__(self, treedef, leaves):
+        self.treedef, self.leaves = treedef, tuple(leaves)
+        self._hash = hash((treedef, self.leaves))
+
+    def __hash__(self):
+        return self._hash
+
+    def __eq__(self, other):
+        return self is other or (isinstance(other, _Static) and self._hash == other._hash
+                                 and self.treedef == other.treedef and self.leaves == other.leaves)  # fmt: skip
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _online_jit(static, array_def, arrays, state, q_mmm, root, given):
+    # the constants travel as a flat list of arrays (flattened once, in OnlineRetargeter.__init__):
+    # filter_jit re-partitioned the whole robot pytree in Python on every call (about 0.5 ms)
+    consts = eqx.combine(jax.tree.unflatten(array_def, arrays), jax.tree.unflatten(static.treedef, static.leaves))
+    return _online_step(*consts, state, q_mmm, root, given)
+
+
 def _online_step(robot, mmm_tree, l_human, zero_poses, config, weights, state, q_mmm, root, given):
     ref, targets = _frame_problem(robot, mmm_tree, l_human, zero_poses, q_mmm, root, given)
     kins = arm_kinematics(robot)
@@ -511,6 +541,10 @@ class OnlineRetargeter:
         self._zero, l_human = _mmm_zero(robot, self.mmm_tree)
         self._l_human = jnp.asarray(l_human, dtype)
         self._dtype = np.dtype(dtype)
+        consts = (robot, self.mmm_tree, self._l_human, self._zero, config, self._weights)
+        arrays, rest = eqx.partition(consts, eqx.is_array)
+        self._arrays, self._array_def = jax.tree.flatten(arrays)
+        self._static = _Static(*jax.tree.flatten(rest)[::-1])
         self.reset()
 
     def reset(self) -> None:
@@ -544,6 +578,5 @@ class OnlineRetargeter:
             raise ValueError(f"tcp_targets must have shape ({n_arms}, 3), got {given.shape}")
         q_mmm = np.zeros(self.mmm_tree.num_joints, self._dtype)
         q_mmm[self._cols] = a[self._src]
-        self._state, out = _online_step(self.robot, self.mmm_tree, self._l_human, self._zero, self.config,
-                                        self._weights, self._state, q_mmm, root, given)  # fmt: skip
+        self._state, out = _online_jit(self._static, self._array_def, self._arrays, self._state, q_mmm, root, given)
         return out

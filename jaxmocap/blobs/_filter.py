@@ -901,7 +901,7 @@ def step(
     P = params.num_particles
     frame_ok = jnp.all(obs.valid)
     # stored once (:mod:`jaxmocap._materialize`): every particle's boxes sample the tables
-    tables = materialize(_tables(params, obs.skin), params.gate)
+    tables = materialize(_tables(params, obs.skin))
     k_noise, k_res, k_seed = jax.random.split(key, 3)
 
     # 1. prediction

@@ -120,7 +120,6 @@ class ImagePipeline(eqx.Module):
 def _features(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> ImageFeatures:
     # every stage's output is materialised (:mod:`jaxmocap._materialize`): fused into the next
     # stage's filter taps, the colour tests would be recomputed per tap (5x slower)
-    witness = pipeline.gradient_saturation
     h, s, v = hsv_planes(image)
     skin = mask_from_planes(h, s, v, pipeline.skin)
     shirt = mask_from_planes(h, s, v, pipeline.shirt)
@@ -128,7 +127,7 @@ def _features(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> ImageFea
     # one byte per pixel holds both colour tests, so that one fused loop computes the HSV planes
     # (materialised separately, each mask would recompute them)
     code = skin.astype(jnp.uint8) | (shirt.astype(jnp.uint8) << 1)
-    code, gray = materialize((code, gray), witness)
+    code, gray = materialize((code, gray))
     skin, shirt = (code & 1) > 0, (code & 2) > 0
     span = jnp.max(gray).astype(jnp.float32) - jnp.min(gray).astype(jnp.float32)
     valid = span >= pipeline.min_contrast
@@ -141,7 +140,7 @@ def _features(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> ImageFea
     # consumers sample the gradient map at particle contours inside loops: stored, not
     # recomputed. The masks are left as computed where the image has no contrast (consumers
     # read ``valid``; such an image has no skin unless it is uniformly skin-coloured).
-    gradient = materialize(gradient.astype(jnp.float32), witness)
+    gradient = materialize(gradient.astype(jnp.float32))
     return ImageFeatures(skin=skin, shirt=shirt, gradient=gradient, valid=valid, gray=gray)
 
 
