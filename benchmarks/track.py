@@ -6,6 +6,10 @@ pose. Every metric is reported as mean and std over seeds. Ablations switch one 
 A off at a time (product fusion, constant noise, static shoulder, no IK sampling).
 
 Timing: block_until_ready on every call, compile time reported apart from run time.
+``fps_batch``: all full-configuration recordings of the run through ``jaxmocap.track_many`` in
+one compiled program, sharded over one host device per core (``fps_single_sequence``: one
+recording's ``lax.scan`` on one device; ``batch.frames_per_s_1_device``: the batch unsharded).
+``recovery_frames``: per fault scene of ``benchmarks/faults.py`` (quick set, seed 0).
 
 Usage: python benchmarks/track.py [--quick] [--json PATH] [--plots DIR] [--seeds N]
 """
@@ -16,8 +20,10 @@ import argparse
 import json
 import os
 import pathlib
+import subprocess
 import sys
 import tempfile
+import textwrap
 import time
 
 
@@ -92,6 +98,45 @@ def _run(model, lefts, rights, key):
     return jax.tree_util.tree_map(np.asarray, out), compile_s, run_s
 
 
+BATCH_SCRIPT = textwrap.dedent("""
+    import json, sys, time
+    sys.path.insert(0, {root!r})
+    import jax, jax.random as jr, numpy as np
+    from jaxmocap._batch import track_many
+    from jaxmocap._capture import CaptureModel
+    from jaxmocap._recording import open_recording
+    paths = {paths!r}
+    recs = [open_recording(p) for p in paths]
+    pairs = [r.read_all() for r in recs]
+    lefts = np.stack([p[0] for p in pairs]); rights = np.stack([p[1] for p in pairs])
+    colours = json.loads(open(paths[0] + "/scene.json").read())["colours_rgb"]
+    model = CaptureModel.create(recs[0].rig, shirt_rgb=colours["shirt"], skin_rgb=colours["skin"])
+    keys = jr.split(jr.key(0), len(paths))
+    t0 = time.perf_counter(); jax.block_until_ready(track_many(model, lefts, rights, key=keys).frames)
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter(); jax.block_until_ready(track_many(model, lefts, rights, key=keys).frames)
+    run = time.perf_counter() - t0
+    print(json.dumps({{"devices": jax.device_count(), "sequences": len(paths), "frames": int(lefts.shape[0] * lefts.shape[1]),
+                      "first_call_s": first, "run_s": run}}))
+""")
+
+
+def batch_fps(paths, devices: int) -> dict:
+    """Frames per second of the whole chain over a batch of recordings with ``track_many``,
+    sharded over ``devices`` host devices (one per core), in a fresh process (the device count
+    is fixed when JAX starts)."""
+    env = dict(os.environ, JAX_PLATFORMS="cpu",
+               XLA_FLAGS=f"--xla_force_host_platform_device_count={devices} --xla_cpu_multi_thread_eigen=false")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    code = BATCH_SCRIPT.format(root=root, paths=[str(p) for p in paths])
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=root)
+    if proc.returncode != 0:
+        raise RuntimeError(f"batch run failed:\n{proc.stderr[-3000:]}")
+    info = json.loads(proc.stdout.strip().splitlines()[-1])
+    info["frames_per_s"] = info["frames"] / info["run_s"]
+    return info
+
+
 def _metrics(out, gt_joints, idx=None):
     gt = gt_joints if idx is None else gt_joints[idx]
     el = np.linalg.norm(out.elbows - gt[:, [2, 5]], axis=-1) * 1000
@@ -114,13 +159,13 @@ def _mean_std(values):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="short recordings, 2 seeds, fewer particle counts")
+    ap.add_argument("--quick", action="store_true", help="short recordings (40 frames), ablations on seed 0 only")
     ap.add_argument("--json", metavar="PATH")
     ap.add_argument("--plots", metavar="DIR")
-    ap.add_argument("--seeds", type=int, default=None, help="number of seeds (default 5, quick 2)")
+    ap.add_argument("--seeds", type=int, default=5, help="number of seeds (default 5)")
     ap.add_argument("--data", metavar="DIR", help="where to render the recordings (default: a temp dir)")
     args = ap.parse_args(argv)
-    seeds = args.seeds or (2 if args.quick else 5)
+    seeds = args.seeds
     frames = 40 if args.quick else 120
     tmp = pathlib.Path(args.data or tempfile.mkdtemp(prefix="jaxmocap_track_"))
     tmp.mkdir(parents=True, exist_ok=True)
@@ -191,8 +236,29 @@ def main(argv=None):
         times.append(time.perf_counter() - t0)
     results["online_ms_per_frame"] = float(np.median(times) * 1000)
 
+    # batch throughput: every full-config recording of this run through track_many, sharded over
+    # one host device per core (the single-sequence scan above is fps_single_sequence)
+    paths = sorted({tmp / f"{m}_{frames}_{seed}" for m in MOTIONS for seed in range(seeds)})
+    devices = os.cpu_count() or 1
+    batch = batch_fps(paths, devices)
+    results["fps_single_sequence"] = results["fps_batch"]
+    results["fps_batch"] = batch["frames_per_s"]
+    results["batch"] = {**batch, "note": f"track_many over {len(paths)} recordings, {devices} host devices"}
+    if devices > 1:
+        one = batch_fps(paths, 1)
+        results["batch"]["frames_per_s_1_device"] = one["frames_per_s"]
+        results["batch"]["speedup_over_1_device"] = batch["frames_per_s"] / one["frames_per_s"]
+
+    # faults (issue: reliability): frames to recover after each fault of benchmarks/faults.py
+    from benchmarks.faults import fault_recovery
+
+    faults = fault_recovery(tmp / "faults", quick=True, seeds=1)
+    results["recovery_frames"] = faults["recovery_frames"]
+    results["faults"] = {k: faults[k] for k in ("nan_outputs", "max_jump_mm_during_fault", "flagged_frac_during_fault",
+                                                "hidden_hand_recovers_within_5", "protocol")}  # fmt: skip
+
     # particle counts
-    counts = (150, 500) if args.quick else (150, 500, 1000)
+    counts = (150, 500, 1000)
     rec, lefts, rights, colours = _render(tmp, "wave", frames, 0)
     results["particles_fps"] = {}
     for p in counts:

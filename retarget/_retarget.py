@@ -52,7 +52,7 @@ from ._solve import (
     _mid_range,
     _position_error,
     arm_tcp,
-    beyond_reach,
+    reach_bound,
     escalate,
     solve_arm,
     solve_arms,
@@ -256,10 +256,11 @@ def _arm_solver(method: str):
     raise ValueError(f"unknown retargeting method {method!r}; methods are {METHODS}")
 
 
-def _solve_frame(method: str, config: SolverConfig, kins, idx, weights, ref, prev, targets, warm=None):
+def _solve_frame(method: str, config: SolverConfig, kins, idx, weights, ref, prev, targets, warm=None,
+                 vmap_arms: bool = True):  # fmt: skip
     frames = tuple(ArmFrame(ref[jnp.asarray(i)], prev[jnp.asarray(i)], targets[a], weights[a])
                    for a, i in enumerate(idx))  # fmt: skip
-    return solve_arms(config, kins, frames, warm, _arm_solver(method))
+    return solve_arms(config, kins, frames, warm, _arm_solver(method), vmap_arms)
 
 
 BATCH_CHUNK = 64
@@ -282,8 +283,10 @@ def _solve_chunk(method, config, kins, idx, weights, reference, prev, targets):
 
 def _solve_batch(method, config, kins, idx, weights, reference, targets, chunk: int = BATCH_CHUNK):
     """All frames at once (vmap), in fixed-size chunks; delta of Eq. 3 from the previous frame."""
+    # host-side slicing in NumPy: eager jnp indexing costs about a millisecond per gather
+    reference, targets = np.asarray(reference), np.asarray(targets)
     n = reference.shape[0]
-    prev = jnp.concatenate([reference[:1], reference[:-1]], axis=0)
+    prev = np.concatenate([reference[:1], reference[:-1]], axis=0)
     size = min(chunk, _bucket(n))
     total = -(-n // size) * size
     pad = np.concatenate([np.arange(n), np.full(total - n, n - 1)])
@@ -302,7 +305,7 @@ def _solve_scan(method, config, kins, idx, weights, reference, targets):
     def body(carry, xs):
         prev, warm = carry
         ref, tg = xs
-        sol = _solve_frame(method, config, kins, idx, weights, ref, prev, tg, warm)
+        sol = _solve_frame(method, config, kins, idx, weights, ref, prev, tg, warm, vmap_arms=False)
         return (ref, sol.q), sol
 
     _, sols = jax.lax.scan(body, (reference[0], warm0), (reference, targets))
@@ -371,6 +374,8 @@ def retarget(
     # the frames that need it only
     quick = dataclasses.replace(config, check_reachability=False, tcp_tolerance=math.inf)
     sols = _solve_batch(method, quick, kins, idx, problem.weights, problem.reference, problem.targets)
+    # the passes below gather frames on the host (NumPy): eager jnp indexing costs ~1 ms a gather
+    ref_np, tg_np, w_np = np.asarray(problem.reference), np.asarray(problem.targets), np.asarray(problem.weights)
     if method == "optimized" and math.isfinite(config.tcp_tolerance) and config.max_escalations > 0:
         q = np.asarray(sols.q).copy()
         steps = np.asarray(sols.num_steps).copy()
@@ -378,11 +383,10 @@ def retarget(
         err = np.asarray(sols.tcp_error).copy()
         for a, kin in enumerate(kins):
             need = np.flatnonzero(err[:, a] > config.tcp_tolerance)
-            i = jnp.asarray(idx[a])
+            i = np.asarray(idx[a])
             for part, rows in _row_chunks(need):
-                out = _escalate_batch(config, kin, problem.reference[rows][:, i],
-                                      problem.targets[rows, a], problem.weights[a], sols.q[rows, a],
-                                      sols.num_steps[rows, a])  # fmt: skip
+                out = _escalate_batch(config, kin, ref_np[rows][:, i], tg_np[rows, a], w_np[a], q[rows, a],
+                                      steps[rows, a])  # fmt: skip
                 k = len(part)
                 q[part, a] = np.asarray(out[0])[:k]
                 steps[part, a] = np.asarray(out[1])[:k]
@@ -396,16 +400,17 @@ def retarget(
         # would run every branch): no solve beyond the reach bound, the start from the optimum
         # first, the middle of the ranges only where that one misses
         reach = np.asarray(sols.reachable).copy()
+        q_np = np.asarray(sols.q)
         for a, kin in enumerate(kins):
             need = np.flatnonzero(~reach[:, a])
-            if len(need):
-                far = np.asarray(jax.vmap(lambda t, k=kin: beyond_reach(k, t, config.reach_tolerance))(
-                    problem.targets[need, a]))  # fmt: skip
-                need = need[~far]
+            centre, radius = (np.asarray(x) for x in reach_bound(kin))
+            far = np.linalg.norm(tg_np[need, a] - centre, axis=-1) > radius + config.reach_tolerance
+            need = need[~far]  # beyond_reach, in NumPy
+            mid = np.asarray(_mid_range(kin))
             for start in ("solution", "middle"):
                 for part, rows in _row_chunks(need):
-                    q0 = sols.q[rows, a] if start == "solution" else jnp.broadcast_to(_mid_range(kin), sols.q[rows, a].shape)
-                    ok = _reach_batch(config, kin, problem.targets[rows, a], q0)
+                    q0 = q_np[rows, a] if start == "solution" else np.broadcast_to(mid, q_np[rows, a].shape)
+                    ok = _reach_batch(config, kin, tg_np[rows, a], q0)
                     reach[part, a] = np.asarray(ok)[: len(part)]
                 need = need[~reach[need, a]]
         sols = sols._replace(reachable=jnp.asarray(reach))
@@ -498,7 +503,9 @@ def _online_step(robot, mmm_tree, l_human, zero_poses, config, weights, state, q
     prev = jnp.where(state.started, state.prev_ref, ref)
     warm = jnp.where(state.started, state.warm,
                      jnp.stack([jnp.clip(ref[jnp.asarray(i)], k.lower, k.upper) for i, k in zip(idx, kins)]))
-    sol = _solve_frame("optimized", config, kins, idx, weights, ref, prev, targets, warm)
+    # arms one after the other (measured faster one frame at a time: an arm that converges quickly
+    # does not iterate through the other's escalation)
+    sol = _solve_frame("optimized", config, kins, idx, weights, ref, prev, targets, warm, vmap_arms=False)
     q = jnp.clip(ref, robot.tree.lower, robot.tree.upper)
     for a, i in enumerate(idx):
         q = q.at[jnp.asarray(i)].set(sol.q[a])

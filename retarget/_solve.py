@@ -214,10 +214,30 @@ class BoundedDampedNewtonDescent(optx.AbstractDescent):
         tiny = jnp.finfo(y.dtype).tiny
         scale = jnp.maximum(self.tau * jnp.max(jnp.diagonal(jtj)), tiny)
         mu = scale / jnp.maximum(step_size, jnp.finfo(y.dtype).eps)
-        rho = -jnp.linalg.solve(jtj + mu * jnp.eye(y.shape[-1], dtype=y.dtype), grad)
+        rho = -_spd_solve(jtj + mu * jnp.eye(y.shape[-1], dtype=y.dtype), grad)
         if self.mode == "none":
             return rho, optx.RESULTS.successful
         return jnp.clip(y + rho, self.lower, self.upper) - y, optx.RESULTS.successful
+
+
+def _spd_solve(a: Array, b: Array) -> Array:
+    """``a^-1 b`` for a small symmetric positive definite ``a`` (the damped normal matrix, mu > 0) by
+    an unrolled Cholesky factorisation: elementwise ops that XLA fuses (and vectorises over a vmap),
+    where ``jnp.linalg.solve`` is a pivoted LU library call per matrix (measured slower per LM step)."""
+    n = a.shape[-1]
+    low = [[None] * n for _ in range(n)]
+    for j in range(n):
+        d = a[j, j] - sum(low[j][k] ** 2 for k in range(j))
+        low[j][j] = jnp.sqrt(jnp.maximum(d, jnp.finfo(a.dtype).tiny))  # > 0 in exact arithmetic
+        for i in range(j + 1, n):
+            low[i][j] = (a[i, j] - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
+    z = [None] * n
+    for i in range(n):  # L z = b
+        z[i] = (b[i] - sum(low[i][k] * z[k] for k in range(i))) / low[i][i]
+    x = [None] * n
+    for i in range(n - 1, -1, -1):  # L^T x = z
+        x[i] = (z[i] - sum(low[k][i] * x[k] for k in range(i + 1, n))) / low[i][i]
+    return jnp.stack(x)
 
 
 class _DampingState(eqx.Module):
@@ -620,16 +640,18 @@ def solve_arms(
     frames: tuple[ArmFrame, ...],
     warm: Array | None = None,
     solver: Callable = None,
+    vmap_arms: bool = True,
 ) -> ArmSolution:
     """``solver`` (default :func:`solve_arm`) for every arm of one frame, stacked over arms.
 
-    Arms with one chain structure are vmapped; the reachability check runs after the vmap, one
-    ``lax.cond`` per arm, so that the pure-position solve only runs for arms that miss their
-    target (under vmap a cond would run both branches).
+    Arms with one chain structure are vmapped (unless ``vmap_arms=False``: one frame at a time, the
+    arms solved one after the other do not iterate as long as the slower one); the reachability
+    check runs after the vmap, one ``lax.cond`` per arm, so that the pure-position solve only runs
+    for arms that miss their target (under vmap a cond would run both branches).
     """
     fn = solve_arm if solver is None else solver
     quick = dataclasses.replace(config, check_reachability=False)
-    if len(kins) > 1 and stackable(kins):
+    if vmap_arms and len(kins) > 1 and stackable(kins):
         stack = lambda xs: jax.tree.map(lambda *v: jnp.stack(v), *xs)  # noqa: E731
         if warm is None:
             sol = jax.vmap(lambda k, f: fn(quick, k, f))(stack(kins), stack(frames))

@@ -61,8 +61,11 @@ class TrackerConfig(eqx.Module):
     """Points per silhouette line; 4 lines (upper arm, forearm) x 2 cameras per particle."""
     angle_noise: float = eqx.field(static=True, default=0.25)
     """Angle noise (rad) at edge error 1 (adaptive) or always (constant: times const_scale)."""
-    offset_noise: float = eqx.field(static=True, default=0.02)
-    """Shoulder-offset noise (m) at edge error 1."""
+    offset_noise: float = eqx.field(static=True, default=0.005)
+    """Shoulder-offset noise (m) at edge error 1. The edges say little about the shoulder (the
+    upper arm meets a torso of the same shirt colour): with 0.02 the offsets random-walked to the
+    cuboid's faces (shoulders 4-7 cm off, the hanging arm then bent to reach the hand); 0.005 gave
+    elbow 58 vs 74 mm mean and 0.5 vs 15 init frames on 6 rendered mild-mismatch recordings."""
     noise_floor: float = eqx.field(static=True, default=0.15)
     """Adaptive noise never goes below this fraction of the full noise."""
     constant_noise_scale: float = eqx.field(static=True, default=0.5)
