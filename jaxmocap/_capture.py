@@ -22,7 +22,7 @@ import kinematics as kin
 from . import blobs as blob_tracking
 from ._recording import Recording, open_recording
 from .cameras import StereoRig
-from .images import ImagePipeline, colour_model_from_rgb, learn_colour_model, process_stereo
+from .images import ImagePipeline, colour_model_from_rgb, learn_colour_model, process_stereo, skin_model_from_rgb
 from .tracker import (
     FrameObservation,
     TrackerConfig,
@@ -68,7 +68,7 @@ class CaptureModel(eqx.Module):
         The shirt colour model comes from ``shirt_rgb`` (a colour), or is learned from
         ``shirt_region`` (box ``(x, y, w, h)`` or mask) of ``first_frame``; one of them is needed
         (the figure-ground segmentation of Section II-B depends on it). The skin model is
-        ``skin_rgb`` with tolerances (:func:`jaxmocap.images.colour_model_from_rgb`) when given,
+        ``skin_rgb`` with skin's tolerances (:func:`jaxmocap.images.skin_model_from_rgb`) when given,
         else the broad default skin model.
         """
         if shirt_rgb is not None:
@@ -80,7 +80,7 @@ class CaptureModel(eqx.Module):
         dims = kin.HumanBodyDimensions.from_height(height)
         model = cls(
             rig=rig,
-            images=ImagePipeline(shirt, None if skin_rgb is None else colour_model_from_rgb(skin_rgb)),
+            images=ImagePipeline(shirt, None if skin_rgb is None else skin_model_from_rgb(skin_rgb)),
             blobs=blob_tracking.BlobParams.from_body(rig, dims, **blob_kwargs),
             dims=dims,
             config=config or TrackerConfig(),

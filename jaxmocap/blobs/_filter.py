@@ -47,12 +47,14 @@ calibrated rig). Per frame, for every blob (vmapped) and particle (vmapped):
    surround's skin fraction at most ``max_surround`` in both images (a hand against
    skin-coloured background cannot be placed in depth), its inner squares inside both images,
    its claimed skin clear of the image borders (a cut blob's centroids are biased), and, for
-   the head, its jump from the prediction below ``head_gate``. A hidden or out-of-view hand
+   the head, its jump from the prediction below ``head_gate``; for a hand, its distance from
+   its own shoulder (placed from the head with the body model, the person facing the cameras)
+   at most ``arm_reach``. A hidden or out-of-view hand
    has no skin there (``q`` near 0): it is reported as not measured, its filter coasts on the
    prediction with a spreading, unweighted cloud.
 7. **Re-initialisation**: a blob lost for ``reacquire_after`` frames is re-seeded at a stereo skin
    blob candidate (:mod:`._detect`) of the right metric size, away from the other tracked blobs
-   and (hands) within ``reach`` of the head: the nearest to where it was last, a candidate on the
+   and (hands) within ``reach`` of the head and ``arm_reach`` of the hand's shoulder: the nearest to where it was last, a candidate on the
    other hand's side of the head counting ``side_penalty`` farther (arms may be crossed).
 
 Initialisation (:func:`init`) uses the same candidates: every head-sized candidate is scored with
@@ -151,6 +153,12 @@ class BlobParams(eqx.Module):
     """Admissible depth (m) of a blob in front of the cameras."""
     reach: Float[Array, ""]
     """Largest distance of a hand from the head when (re)initialising (m)."""
+    shoulders: Float[Array, "2 3"]
+    """Left and right shoulder relative to the head centre (m, the rig's frame, the person facing
+    the cameras upright), as the arm tracker's body model has them."""
+    arm_reach: Float[Array, ""]
+    """Largest distance of a hand from its own shoulder (m): a skin blob farther away is not
+    that hand (a patch of skin-coloured floor between the feet fits a hand-sized box)."""
     side_penalty: Float[Array, ""]
     """Extra cost (m) of re-seeding a hand on the other hand's side of the head."""
     size_tolerance: Float[Array, ""]
@@ -231,6 +239,8 @@ class BlobParams(eqx.Module):
         fps: float = 30.0,
         depth_range: tuple[float, float] = (0.4, 6.0),
         reach: float = 1.1,
+        shoulders=((0.227, 0.205, 0.0), (-0.227, 0.205, 0.0)),
+        arm_reach: float = 0.8,
         size_tolerance: float = 1.8,
         side_penalty: float = 0.3,
         init_spread: float = 0.01,
@@ -270,7 +280,7 @@ class BlobParams(eqx.Module):
             "sharpness": sharpness, "inner_scale": inner_scale, "outer_scale": outer_scale,
             "exclusion": exclusion, "window_scale": window_scale, "gate": gate, "fps": fps,
             "head_cut": head_cut,
-            "reach": reach, "size_tolerance": size_tolerance, "init_spread": init_spread,
+            "reach": reach, "arm_reach": arm_reach, "size_tolerance": size_tolerance, "init_spread": init_spread,
             "side_penalty": side_penalty, "neck": neck, "head_gate": head_gate,
             "max_disparity_change": max_disparity_change, "max_match_std": max_match_std,
             "min_match_texture": min_match_texture,
@@ -340,6 +350,11 @@ class BlobParams(eqx.Module):
         self.dt = _scalar(1.0 / fps, dtype) if not isinstance(fps, jax.core.Tracer) else 1.0 / fps
         self.depth_range = jnp.asarray(z, dtype=dtype)
         self.reach = _scalar(reach, dtype)
+        sh = np.asarray(shoulders, dtype=np.float64) if not isinstance(shoulders, jax.core.Tracer) else None
+        if sh is not None and (sh.shape != (2, 3) or not np.all(np.isfinite(sh))):
+            raise ValueError(f"shoulders must be 2 finite 3-vectors (left, right) in metres; got {shoulders!r}")
+        self.shoulders = jnp.asarray(shoulders, dtype=dtype)
+        self.arm_reach = _scalar(arm_reach, dtype)
         self.size_tolerance = _scalar(size_tolerance, dtype)
         self.side_penalty = _scalar(side_penalty, dtype)
         self.init_spread = _scalar(init_spread, dtype)
@@ -365,6 +380,11 @@ class BlobParams(eqx.Module):
     def from_body(cls, rig: StereoRig, dims, **kwargs) -> "BlobParams":
         """Parameters whose blob radii are the body model's (``kinematics.HumanBodyDimensions``:
         ``head_radius``, ``hand_radius``); other keyword arguments go to the constructor."""
+        # the arm's length with the tracker's margins: 10 % body mismatch and the adaptive
+        # shoulder's cuboid (Section VI of paper A)
+        span = np.max(np.abs(np.concatenate([np.asarray(dims.left_offset_min), np.asarray(dims.left_offset_max)])))
+        kwargs.setdefault("arm_reach", 1.1 * float(dims.a + dims.b) + float(span))
+        kwargs.setdefault("shoulders", np.stack([np.asarray(dims.left_shoulder), np.asarray(dims.right_shoulder)]))
         return cls(rig, head_radius=float(dims.head_radius), hand_radius=float(dims.hand_radius),
                    **kwargs)  # fmt: skip
 
@@ -764,9 +784,13 @@ def _assign(params: BlobParams, cand: BlobCandidates) -> tuple[Array, Array]:
     fits_head = _fits(params, cand, HEAD)
     fits_hand = _fits(params, cand, LEFT_HAND)
     d = jnp.sqrt(jnp.sum((cand.position[:, None] - cand.position[None]) ** 2, -1) + 1e-12)
+    near_shoulder = jax.vmap(
+        lambda h: _within_arm_reach(params, h, cand.position, 0) | _within_arm_reach(params, h, cand.position, 1)
+    )(cand.position)  # (K head candidates, K hand candidates)
     hand_ok = (
         fits_hand[None, :]
         & (d < params.reach)
+        & near_shoulder
         & (d > params.radius[HEAD] + params.radius[LEFT_HAND])
         & ~jnp.eye(K, dtype=bool)
     )
@@ -792,8 +816,18 @@ def _assign(params: BlobParams, cand: BlobCandidates) -> tuple[Array, Array]:
     right_ok = jnp.where(both, True, ok1 & ~first_is_left)
     left = jnp.where(both | first_is_left, left, p1)
     right = jnp.where(both | ~first_is_left, right, p1)
+    # each hand within reach of its own shoulder (with a head; without one nothing says where)
+    left_ok = left_ok & (~head_ok | _within_arm_reach(params, head, left, 0))
+    right_ok = right_ok & (~head_ok | _within_arm_reach(params, head, right, 1))
     pos = jnp.stack([head, left, right])
     return pos, jnp.stack([head_ok, left_ok, right_ok])
+
+
+def _within_arm_reach(params, head: Array, points: Array, side: Array | int) -> Array:
+    """Whether ``points`` (``*n, 3``) lie within ``arm_reach`` of shoulder ``side`` (0 left,
+    1 right) of a head at ``head``."""
+    shoulder = head + params.shoulders[side]
+    return jnp.sum((points - shoulder) ** 2, axis=-1) < params.arm_reach**2
 
 
 def _reacquire_one(params, cand: BlobCandidates, b, positions, active, last):
@@ -811,7 +845,8 @@ def _reacquire_one(params, cand: BlobCandidates, b, positions, active, last):
     own_side = jnp.where(b == LEFT_HAND, cand.position[:, 0] > head[0],
                          cand.position[:, 0] < head[0])  # fmt: skip
     is_hand = jnp.asarray(b != HEAD)
-    ok = fits & apart & (reach | ~head_on | ~is_hand)
+    arm = _within_arm_reach(params, head, cand.position, jnp.clip(b - 1, 0, 1))
+    ok = fits & apart & ((reach & arm) | ~head_on | ~is_hand)
     cost = jnp.sqrt(jnp.sum((cand.position - last) ** 2, -1))
     cost = cost + jnp.where(is_hand & head_on & ~own_side, params.side_penalty, 0.0)
     i = jnp.argmin(jnp.where(ok, cost, jnp.inf))
@@ -988,6 +1023,9 @@ def step(
     jump = jnp.sqrt(jnp.sum((refined - predicted) ** 2, axis=-1))
     head_ok = jump < params.head_gate * (1.0 + 0.1 * state.lost.astype(jump.dtype))
     measured = measured & ((blob_ids != HEAD) | head_ok)
+    # a hand farther from its shoulder than the arm reaches is something else skin-coloured
+    arm_ok = jax.vmap(lambda X, side: _within_arm_reach(params, refined[HEAD], X, side))(refined[1:], jnp.arange(2))
+    measured = measured & jnp.concatenate([jnp.ones((1,), bool), arm_ok | ~active[HEAD]])
     reported = measured & ~covered
     # measured: the refined point, the cloud moved with it. Ambiguous: the filter's own estimate,
     # which stays on the merged skin region and picks the hand up when it leaves it. Otherwise

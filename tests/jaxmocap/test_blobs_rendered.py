@@ -89,3 +89,31 @@ def test_hands_leaving_the_view_are_flagged():
         assert not np.any(meas[t0 + 2 :, h + 1] & ~visible[t0 + 2 :, h]), (h, t0)
     err = np.linalg.norm(np.asarray(info.position) - truth, axis=-1)[:, 1:]
     assert np.all(err[meas[:, 1:]] < 0.1) and np.mean(err[meas[:, 1:]]) < 0.02
+
+
+def test_product_chain_never_reports_the_brown_floor_as_a_hand(tmp_path):
+    # seed 0 without mismatch (the render command's defaults): dark skin, the left hand in front
+    # of a brown shelf, and brown floor between the feet that fits a hand-sized box. With the
+    # shirt's loose colour tolerances for skin the floor passed as skin and was reported as the
+    # measured left hand (345 mm off) for 48 frames; the capture model now uses the skin model
+    # (skin_model_from_rgb) and the hands' reach from their shoulders
+    import jax.random as jr
+
+    from jaxmocap import track
+
+    out = tmp_path / "rec"
+    scene.render_recording("builtin:wave", out, scene.SceneConfig(mismatch="none", seed=0), num_frames=24)
+    res = track(out, key=jr.key(0))
+    truth = np.load(out / "gt.npz")["joints_left_cam"][:, [3, 6]]
+    meas = np.asarray(res.hands_measured)
+    err = np.linalg.norm(np.asarray(res.hands_measured_pos) - truth, axis=-1) * 1000
+    assert meas.mean() > 0.9
+    assert np.all(err[meas] < 60.0), err[meas]
+
+
+def test_arm_reach_parameters_are_checked():
+    rig = calibrated_rig(scene.make_scene("builtin:wave", scene.SceneConfig(seed=0), num_frames=1).rig)
+    with pytest.raises(ValueError, match="shoulders must be 2 finite 3-vectors"):
+        jb.BlobParams(rig, shoulders=((0.2, 0.2, 0.0),))
+    with pytest.raises(ValueError, match="arm_reach must be a finite positive number"):
+        jb.BlobParams(rig, arm_reach=-1.0)
