@@ -26,8 +26,10 @@ robot joint space, :func:`retarget.map_configuration`) and the designated TCP ta
 Reachability is reported per frame and arm, never raised: a target counts as reachable when the
 optimised TCP is within ``reach_tolerance`` of it, or else when a bounded pure-position solve
 (the same LM with zero joint weights, started from the optimum and from the middle of the joint
-ranges) gets there. Being a local search, it can call a reachable target unreachable when both
-starts end in local minima.
+ranges) gets there (the second start only runs when the first misses, the solves stop once
+within the tolerance, and targets beyond the chain's reach bound (:func:`reach_bound`) skip them:
+the same verdicts, measured several times faster). Being a local search, it can call a reachable
+target unreachable when both starts end in local minima.
 
 Everything here is written for one frame and one arm; :func:`solve_arms` vmaps over the arms
 (when their chains have the same structure), batch retargeting vmaps over frames and online

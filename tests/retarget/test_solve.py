@@ -192,3 +192,51 @@ def test_config_validation():
     with pytest.raises(ValueError, match="tcp_weight"):
         SolverConfig(tcp_weight=-1.0)
     assert dataclasses.replace(SolverConfig(), tcp_weight=3.0).tcp_weight == 3.0
+
+
+def test_factored_candidate_tcps_and_distances_match_tree_fk():
+    """The meet-in-the-middle grid (and its squared distances, formed without the TCPs) against the
+    tree FK of every candidate built with itertools."""
+    from retarget._solve import _candidate_sq_distances, factored_candidate_tcps
+
+    robot, kins = armar()
+    rng = np.random.default_rng(5)
+    arm, kin = robot.arms[1], kins[1]
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    values = np.sort(rng.uniform(lo[:, None], hi[:, None], size=(7, 3)), axis=1)
+    cands = np.array([values[np.arange(7), c] for c in itertools.product(range(3), repeat=7)])
+    expect = _tree_tcp(arm, cands)  # [3^7, 3]
+    got = np.asarray(jax.jit(factored_candidate_tcps)(kin, jnp.asarray(values)))
+    np.testing.assert_allclose(got.T, expect, atol=1e-12)
+    target = expect[1234] + np.array([0.05, -0.02, 0.01])
+    d2 = np.asarray(jax.jit(_candidate_sq_distances)(kin, jnp.asarray(values), jnp.asarray(target))).reshape(-1)
+    np.testing.assert_allclose(d2, np.sum((expect - target) ** 2, axis=-1), atol=1e-12)
+
+
+def test_spd_solve_matches_numpy():
+    from retarget._solve import _spd_solve
+
+    rng = np.random.default_rng(2)
+    for mu in (1e-3, 1e-9):
+        j = rng.normal(size=(10, 7))
+        a = j.T @ j + mu * np.eye(7)
+        b = rng.normal(size=7)
+        np.testing.assert_allclose(np.asarray(_spd_solve(jnp.asarray(a), jnp.asarray(b))), np.linalg.solve(a, b),
+                                   rtol=1e-8)  # fmt: skip
+
+
+def test_reach_bound_contains_sampled_tcps_and_is_tight():
+    """No configuration (sampled over the full joint circle, ignoring limits) gets the TCP farther
+    from the first joint than the bound, and the best sample comes close to it (not vacuous)."""
+    from retarget._solve import beyond_reach, reach_bound
+
+    robot, kins = armar()
+    rng = np.random.default_rng(9)
+    for a in (0, 1):
+        centre, radius = (np.asarray(x) for x in reach_bound(kins[a]))
+        q = rng.uniform(-np.pi, np.pi, size=(20000, 7))
+        dist = np.linalg.norm(_tree_tcp(robot.arms[a], q) - centre, axis=-1)
+        assert dist.max() <= radius + 1e-12
+        assert dist.max() > 0.9 * radius
+        assert bool(beyond_reach(kins[a], jnp.asarray(centre + [0.0, 0.0, radius + 0.01]), 1e-3))
+        assert not bool(beyond_reach(kins[a], jnp.asarray(centre + [0.0, 0.0, radius]), 1e-3))
