@@ -159,7 +159,7 @@ def _mean_std(values):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="short recordings (40 frames), ablations on seed 0 only")
+    ap.add_argument("--quick", action="store_true", help="short recordings (40 frames)")
     ap.add_argument("--json", metavar="PATH")
     ap.add_argument("--plots", metavar="DIR")
     ap.add_argument("--seeds", type=int, default=5, help="number of seeds (default 5)")
@@ -179,8 +179,6 @@ def main(argv=None):
             rec, lefts, rights, colours = _render(tmp, motion, frames, seed)
             gt = rec.ground_truth.joints_left_cam
             for name, change in ABLATIONS.items():
-                if args.quick and name != "full" and seed > 0:
-                    continue
                 model = CaptureModel.create(rec.rig, **colours, config=TrackerConfig(**change))
                 out, cs, rs = _run(model, lefts, rights, jr.key(seed))
                 m, el = _metrics(out, gt)
@@ -221,7 +219,16 @@ def main(argv=None):
     model = CaptureModel.create(rec.rig, **colours)
     out, _, _ = _run(model, lefts, rights, jr.key(0))
     settle = min(10, frames // 4)
-    results["static_std_rad"] = np.asarray(out.arm_angles[settle:]).std(axis=0).mean(axis=0).tolist()
+    # the product's angles (jaxmocap.track): post-processed for continuity and uniqueness (paper A,
+    # Sec. VIII-B: axis-angle flips, the twist held at a straight elbow); raw filter output apart
+    from jaxmocap.tracker import smooth_arm_trajectory
+
+    raw = np.asarray(out.arm_angles)
+    smooth = np.stack([np.asarray(smooth_arm_trajectory(jnp.asarray(raw[:, a]))) for a in range(2)], 1)
+    results["static_std_rad"] = smooth[settle:].std(axis=0).mean(axis=0).tolist()
+    results["static_std_rad_raw"] = raw[settle:].std(axis=0).mean(axis=0).tolist()
+    el = np.asarray(out.elbows[settle:])
+    results["static_elbow_std_mm"] = float(np.linalg.norm(el - el.mean(axis=0), axis=-1).mean() * 1000)
 
     # online: one frame at a time through the jitted step
     step = jax.jit(capture_step)

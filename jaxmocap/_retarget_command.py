@@ -123,8 +123,14 @@ def run_retarget_command(args) -> int:
     summary["motion"] = str(args.motion)
     write_json(out / "summary.json", summary)
     print(f"jaxmocap retarget: {summary['frames']} frames onto {summary['robot']} ({args.method}) -> {out}")
+    reach = 100 * summary["reachable_frac"]
     print(f"  TCP error mean {summary['tcp_err_mm_mean']:.1f} mm, max {summary['tcp_err_mm_max']:.1f} mm; "
-          f"joint error {summary['joint_err_deg_mean']:.2f} deg; reachable {100 * summary['reachable_frac']:.0f} %")  # fmt: skip
+          f"joint error {summary['joint_err_deg_mean']:.2f} deg (over the reachable frames, {reach:.0f} %)")
+    if reach < 100:
+        # a new user read "reachable 55 %" as a failure: say what it means and where the rest is
+        print(f"  {100 - reach:.0f} % of the frames' hand targets (the human hand, scaled to the robot's arm) lie "
+              "outside the robot's workspace within its joint limits; there the arm keeps the human posture and "
+              "gets as close as it can (per-frame errors and flags: errors.csv, robot_trajectory.npz)")
     return 0
 
 
