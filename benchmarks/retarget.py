@@ -24,7 +24,8 @@ the bounds (Eq. 2), over the measured arm joints), ``tcp_err_mm_mean``, ``tcp_er
 ``reachable_frac``; errors over frames whose targets are reachable (decided once, by the optimised
 run's reachability check, for all methods) and over the arms the motion measures. Timings per
 motion: ``frames_per_s_batch`` (all frames vmapped), ``online_ms_per_frame`` (one jitted call per
-frame through :class:`retarget.OnlineRetargeter`, the streaming entry point), ``compile_s``.
+frame through :class:`retarget.OnlineRetargeter`, the streaming entry point; the best of
+:data:`ONLINE_PASSES` passes, the peers' too), ``compile_s``.
 Ablations: bounds by projection (paper) / active set / sin reparameterisation; candidates by vmap /
 factored / none; vmapped against scanned frames. ``--plots DIR`` draws the analogues of paper B
 Figs. 5 (marker data) and 6 (the markerless joint set: shoulders and elbow flexion only) and the
@@ -148,8 +149,14 @@ def _timed(fn, repeats: int):
     return out, first, best
 
 
-def online_ms(robot, motion, config, frames: int) -> float:
-    """Mean latency (ms) of one OnlineRetargeter.step per frame (after its compile)."""
+ONLINE_PASSES = 3
+"""Online latencies (ours and the peers') are the best of this many passes over the frames."""
+
+
+def online_ms(robot, motion, config, frames: int, passes: int = ONLINE_PASSES) -> float:
+    """Latency (ms) of one OnlineRetargeter.step per frame (after its compile): the mean over the
+    frames of the best of ``passes`` passes (each from a reset), so that a busy moment of this
+    shared machine does not decide the figure (measured: single passes vary by up to 2x here)."""
     on = rt.OnlineRetargeter(robot, motion.joint_names, height=motion.model.height or 1.75, config=config)
     tcp = None
     names = [a.target for a in robot.arms]
@@ -158,13 +165,16 @@ def online_ms(robot, motion, config, frames: int) -> float:
     root = rt.root_transforms(motion)
     out = on.step(motion.joint_angles[0], root[0], None if tcp is None else tcp[0])
     jax.block_until_ready(out.q)
-    on.reset()
     n = min(frames, len(motion.timestamps))
-    t0 = time.perf_counter()
-    for k in range(n):
-        out = on.step(motion.joint_angles[k], root[k], None if tcp is None else tcp[k])
-        jax.block_until_ready(out.q)
-    return 1e3 * (time.perf_counter() - t0) / n
+    best = np.inf
+    for _ in range(passes):
+        on.reset()
+        t0 = time.perf_counter()
+        for k in range(n):
+            out = on.step(motion.joint_angles[k], root[k], None if tcp is None else tcp[k])
+            jax.block_until_ready(out.q)
+        best = min(best, time.perf_counter() - t0)
+    return 1e3 * best / n
 
 
 # ----------------------------------------------------------------------------- peer
@@ -214,15 +224,19 @@ def peer_pytorch_kinematics(robot, problem, res_one_to_one, reach, active, onlin
         tcp_err[:, a] = np.linalg.norm(p - targets.numpy(), axis=-1)
         q_peer[:, list(arm.joint_index)] = q
         # online: one frame at a time, warm-started from the previous solution
+        # (the best of ONLINE_PASSES passes, as ours)
         ik1 = make(1)
-        prev = start[:1]
         n = min(online_frames, len(targets))
-        t0 = time.perf_counter()
-        for k in range(n):
-            ik1.initial_config = prev[:, None, :]
-            s1 = ik1.solve(pk.Transform3d(pos=targets[k:k + 1], dtype=torch.float64))
-            prev = torch.clamp(s1.solutions[:, 0], limits[:, 0], limits[:, 1])
-        online_s += time.perf_counter() - t0
+        best = np.inf
+        for _ in range(ONLINE_PASSES):
+            prev = start[:1]
+            t0 = time.perf_counter()
+            for k in range(n):
+                ik1.initial_config = prev[:, None, :]
+                s1 = ik1.solve(pk.Transform3d(pos=targets[k:k + 1], dtype=torch.float64))
+                prev = torch.clamp(s1.solutions[:, 0], limits[:, 0], limits[:, 1])
+            best = min(best, time.perf_counter() - t0)
+        online_s += best
         n_online = n
     ref = np.clip(np.asarray(problem.reference), np.asarray(robot.tree.lower), np.asarray(robot.tree.upper))
     jerr = np.zeros_like(tcp_err)
@@ -321,12 +335,15 @@ def peer_pyroki(robot, problem, res_one_to_one, reach, active, config, frames: i
         t0 = time.perf_counter()
         jax.block_until_ready(solve(pr, targets[0], refs[0], refs[0], w_scale, tcp_scale))
         compile_s = max(compile_s, time.perf_counter() - t0)
-        qs = []
-        t0 = time.perf_counter()
-        for k in range(n_frames):
-            qs.append(solve(pr, targets[k], refs[k], refs[k], w_scale, tcp_scale))
-        qs = np.asarray(jax.block_until_ready(jnp.stack(qs)))
-        t_solve += time.perf_counter() - t0
+        best = np.inf
+        for _ in range(ONLINE_PASSES):  # the best of ONLINE_PASSES passes, as ours
+            qs = []
+            t0 = time.perf_counter()
+            for k in range(n_frames):
+                qs.append(solve(pr, targets[k], refs[k], refs[k], w_scale, tcp_scale))
+            qs = np.asarray(jax.block_until_ready(jnp.stack(qs)))
+            best = min(best, time.perf_counter() - t0)
+        t_solve += best
         qs = np.clip(qs, np.asarray(arm.lower), np.asarray(arm.upper))
         p = np.asarray(jax.vmap(lambda q, s=arm.serial: rt.chain_tcp(s, q))(jnp.asarray(qs)))
         tcp_err[:n_frames, a] = np.linalg.norm(p - np.asarray(targets[:n_frames]), axis=-1)

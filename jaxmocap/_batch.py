@@ -49,9 +49,7 @@ so that results do not depend on which process holds which recording.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
-import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -385,25 +383,6 @@ def _retarget_program(mesh: Mesh | None, method: str, config, idx):
                                  check_vma=False))  # fmt: skip
 
 
-@functools.cache
-def _pure_position_program(config):
-    """Reachability as retarget's: a bounded pure-position LM (zero joint weights, active set)
-    from the solution and from the middle of the joint ranges; reachable if either gets within
-    ``reach_tolerance``."""
-    from retarget import ArmFrame, solve_arm
-
-    cfg = dataclasses.replace(config, bounds="active_set", candidates="none", check_reachability=False,
-                              tcp_tolerance=math.inf, tcp_weight=1.0)  # fmt: skip
-
-    def one(kin, target, start):
-        mid = jnp.where(jnp.isfinite(kin.lower) & jnp.isfinite(kin.upper), 0.5 * (kin.lower + kin.upper), 0.0)
-        zero = jnp.zeros_like(start)
-        errs = [solve_arm(cfg, kin, ArmFrame(s, s, target, zero)).tcp_error for s in (start, mid)]
-        return jnp.minimum(*errs) <= config.reach_tolerance
-
-    return jax.jit(jax.vmap(one, in_axes=(None, 0, 0)))
-
-
 def retarget_many(
     robot,
     motions,
@@ -417,10 +396,9 @@ def retarget_many(
     Each motion becomes a :class:`retarget.RetargetProblem` (:func:`retarget.retarget_problem`),
     the problems are padded to the longest (repeating the last frame) and stacked, and the
     per-frame solve of :func:`retarget.retarget` (batch mode) runs vmapped over frames and
-    sequences, the sequence axis sharded over the mesh. Reachability is checked as
-    :func:`retarget.retarget` does (a pure-position re-solve of the frames that miss their
-    target by more than ``reach_tolerance``); the goal-directed escalation
-    (``config.tcp_tolerance``) runs inside the vmapped solve.
+    sequences, the sequence axis sharded over the mesh. The reachability check and the
+    goal-directed re-solve (``config.tcp_tolerance``) then run as :func:`retarget.retarget`'s do,
+    on the valid frames that need them (``retarget._retarget.staged_finish``).
 
     Args:
         robot: the compiled robot (:func:`retarget.robot_model`).
@@ -436,6 +414,8 @@ def retarget_many(
         ValueError: an empty list, an unknown method, or problems whose weights do not fit the robot.
     """
     from retarget import METHODS, RetargetProblem, SolverConfig, arm_kinematics, retarget_problem
+    from retarget._retarget import staged_finish
+    from retarget._solve import lm_only
 
     config = SolverConfig() if config is None else config
     if method not in METHODS:
@@ -464,24 +444,18 @@ def retarget_many(
     b = len(problems)
     mesh = default_mesh(mesh)
     (ref_p, tg_p, w_p), lens_p = _pad_batch([ref, tg, w], lens, _local_shards(mesh))
-    quick = dataclasses.replace(config, check_reachability=False)
-    program = _retarget_program(mesh, method, quick, idx)
+    program = _retarget_program(mesh, method, lm_only(config), idx)
     sol, valid = program(_replicated(mesh, kins), _put(mesh, w_p), _put(mesh, ref_p), _put(mesh, tg_p),
                          _put(mesh, lens_p))  # fmt: skip
     sol, valid = jax.tree.map(_local_rows, (sol, valid))
     sol, valid = jax.tree.map(lambda x: x[:b], (sol, valid))
-    q_arm = np.asarray(sol.q)  # [B, T, A, n]
-    err = np.asarray(sol.tcp_error).copy()
-    reach = np.asarray(sol.reachable).copy()
-    if method == "optimized" and config.check_reachability:
-        for a, kin in enumerate(kins):
-            need = np.argwhere(~reach[:, :, a] & np.asarray(valid))
-            if len(need):
-                n = max(8, 1 << (len(need) - 1).bit_length())
-                rows = np.concatenate([need, np.repeat(need[-1:], n - len(need), axis=0)])
-                ok = _pure_position_program(config)(kin, jnp.asarray(tg[rows[:, 0], rows[:, 1], a]),
-                                                         jnp.asarray(q_arm[rows[:, 0], rows[:, 1], a]))  # fmt: skip
-                reach[need[:, 0], need[:, 1], a] = np.asarray(ok)[: len(need)]
+    q_arm, steps, tcp, err = (np.array(x) for x in (sol.q, sol.num_steps, sol.tcp, sol.tcp_error))
+    reach = err <= config.reach_tolerance
+    for j, n in enumerate(lens):  # per sequence (its own weights), its valid frames only
+        rows = (j, slice(0, n))
+        q_arm[rows], steps[rows], tcp[rows], err[rows], reach[rows] = staged_finish(
+            config, method, kins, idx, ref[rows], tg[rows], w[j], q_arm[rows], steps[rows], tcp[rows], err[rows])
+    sol = sol._replace(num_steps=steps, tcp=tcp)
     lower, upper = np.asarray(robot.tree.lower), np.asarray(robot.tree.upper)
     q = np.clip(ref, lower, upper)
     for a, arm in enumerate(robot.arms):

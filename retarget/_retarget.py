@@ -26,10 +26,8 @@ one, like the head, and not optimised: paper B keeps the hip fixed).
 
 from __future__ import annotations
 
-import dataclasses
 import difflib
 import functools
-import math
 from typing import NamedTuple
 
 import equinox as eqx
@@ -52,8 +50,10 @@ from ._solve import (
     _mid_range,
     _position_error,
     arm_tcp,
-    reach_bound,
     escalate,
+    escalates,
+    lm_only,
+    reach_bound,
     solve_arm,
     solve_arms,
 )
@@ -370,51 +370,65 @@ def retarget(
     if online:
         sols = _solve_scan(method, config, kins, idx, problem.weights, problem.reference, problem.targets)
         return _assemble(robot, problem, sols, method)
-    # batch: under vmap a cond runs both branches, so the reachability solve is run afterwards on
-    # the frames that need it only
-    quick = dataclasses.replace(config, check_reachability=False, tcp_tolerance=math.inf)
-    sols = _solve_batch(method, quick, kins, idx, problem.weights, problem.reference, problem.targets)
-    # the passes below gather frames on the host (NumPy): eager jnp indexing costs ~1 ms a gather
-    ref_np, tg_np, w_np = np.asarray(problem.reference), np.asarray(problem.targets), np.asarray(problem.weights)
-    if method == "optimized" and math.isfinite(config.tcp_tolerance) and config.max_escalations > 0:
-        q = np.asarray(sols.q).copy()
-        steps = np.asarray(sols.num_steps).copy()
-        tcp = np.asarray(sols.tcp).copy()
-        err = np.asarray(sols.tcp_error).copy()
+    # batch: under vmap a cond runs both branches, so the reachability solve and the re-solve run
+    # afterwards, on the frames that need them only
+    sols = _solve_batch(method, lm_only(config), kins, idx, problem.weights, problem.reference, problem.targets)
+    lm = (sols.q, sols.num_steps, sols.tcp, sols.tcp_error)
+    q, steps, tcp, err, reach = staged_finish(config, method, kins, idx, problem.reference, problem.targets,
+                                              problem.weights, *lm)  # fmt: skip
+    sols = sols._replace(q=jnp.asarray(q), num_steps=jnp.asarray(steps), tcp=jnp.asarray(tcp),
+                         tcp_error=jnp.asarray(err), reachable=jnp.asarray(reach))  # fmt: skip
+    return _assemble(robot, problem, sols, method)
+
+
+def staged_finish(config: SolverConfig, method: str, kins, idx, reference, targets, weights, q, steps, tcp, err):
+    """:func:`retarget._solve.finish_arm` (or, for the baselines, the reachability check) over many
+    frames solved with :func:`retarget._solve.lm_only`, staged: each pass gathers only the frames
+    that need it on the host and solves them in fixed-size vmapped chunks (under vmap the conds
+    of ``finish_arm`` would run every branch for every frame).
+
+    Args:
+        reference [N, J], targets [N, A, 3], weights [A, n]: the problem's rows.
+        q [N, A, n], steps [N, A], tcp [N, A, 3], err [N, A]: the LM optima.
+
+    Returns:
+        NumPy (q, steps, tcp, err, reachable [N, A]) after the check and the re-solve.
+    """
+    # NumPy gathers: eager jnp indexing costs ~1 ms a gather
+    ref_np, tg_np, w_np = np.asarray(reference), np.asarray(targets), np.asarray(weights)
+    q, steps, tcp, err = (np.array(x) for x in (q, steps, tcp, err))
+    tol = config.reach_tolerance
+    dist = err.copy()
+    if config.check_reachability:
+        # reach_distance in stages: the bound's gap without solving, the start from the optimum
+        # first, the middle of the ranges only where that one misses
         for a, kin in enumerate(kins):
-            need = np.flatnonzero(err[:, a] > config.tcp_tolerance)
+            need = np.flatnonzero(err[:, a] > tol)
+            centre, radius = (np.asarray(x) for x in reach_bound(kin))
+            gap = np.linalg.norm(tg_np[need, a] - centre, axis=-1) - radius
+            far = gap > tol
+            dist[need[far], a] = gap[far]
+            need = need[~far]
+            mid = np.asarray(_mid_range(kin))
+            for start in ("solution", "middle"):
+                for part, rows in _row_chunks(need):
+                    q0 = q[rows, a] if start == "solution" else np.broadcast_to(mid, q[rows, a].shape)
+                    d = np.asarray(_reach_batch(config, kin, tg_np[rows, a], q0))[: len(part)]
+                    dist[part, a] = np.minimum(dist[part, a], d)
+                need = need[dist[need, a] > tol]
+    if method == "optimized" and escalates(config):
+        for a, kin in enumerate(kins):
+            # the re-solve only where a bounded configuration meets the tolerance (finish_arm)
+            known = dist[:, a] if config.check_reachability else np.full(len(err), -np.inf)
+            need = np.flatnonzero((err[:, a] > config.tcp_tolerance) & (known <= config.tcp_tolerance))
             i = np.asarray(idx[a])
             for part, rows in _row_chunks(need):
                 out = _escalate_batch(config, kin, ref_np[rows][:, i], tg_np[rows, a], w_np[a], q[rows, a],
                                       steps[rows, a])  # fmt: skip
                 k = len(part)
-                q[part, a] = np.asarray(out[0])[:k]
-                steps[part, a] = np.asarray(out[1])[:k]
-                tcp[part, a] = np.asarray(out[2])[:k]
-                err[part, a] = np.asarray(out[3])[:k]
-        sols = sols._replace(q=jnp.asarray(q), num_steps=jnp.asarray(steps), tcp=jnp.asarray(tcp),
-                             tcp_error=jnp.asarray(err),
-                             reachable=jnp.asarray(err <= config.reach_tolerance))  # fmt: skip
-    if config.check_reachability:
-        # retarget._solve._pure_position, staged over the frames that need it (under vmap its conds
-        # would run every branch): no solve beyond the reach bound, the start from the optimum
-        # first, the middle of the ranges only where that one misses
-        reach = np.asarray(sols.reachable).copy()
-        q_np = np.asarray(sols.q)
-        for a, kin in enumerate(kins):
-            need = np.flatnonzero(~reach[:, a])
-            centre, radius = (np.asarray(x) for x in reach_bound(kin))
-            far = np.linalg.norm(tg_np[need, a] - centre, axis=-1) > radius + config.reach_tolerance
-            need = need[~far]  # beyond_reach, in NumPy
-            mid = np.asarray(_mid_range(kin))
-            for start in ("solution", "middle"):
-                for part, rows in _row_chunks(need):
-                    q0 = q_np[rows, a] if start == "solution" else np.broadcast_to(mid, q_np[rows, a].shape)
-                    ok = _reach_batch(config, kin, tg_np[rows, a], q0)
-                    reach[part, a] = np.asarray(ok)[: len(part)]
-                need = need[~reach[need, a]]
-        sols = sols._replace(reachable=jnp.asarray(reach))
-    return _assemble(robot, problem, sols, method)
+                q[part, a], steps[part, a] = np.asarray(out[0])[:k], np.asarray(out[1])[:k]
+                tcp[part, a], err[part, a] = np.asarray(out[2])[:k], np.asarray(out[3])[:k]
+    return q, steps, tcp, err, (err <= tol) | (dist <= tol)
 
 
 def _bucket(n: int) -> int:
@@ -445,8 +459,7 @@ def _escalate_batch(config, kin, refs, targets, weights, qs, steps):
 
 @eqx.filter_jit
 def _reach_batch(config, kin, targets, starts):
-    fn = lambda t, q0: _position_error(kin, t, q0, config) <= config.reach_tolerance  # noqa: E731
-    return jax.vmap(fn)(targets, starts)
+    return jax.vmap(lambda t, q0: _position_error(kin, t, q0, config))(targets, starts)
 
 
 def retarget_online(robot: RobotModel, motion: MMMMotion | RetargetProblem,

@@ -97,6 +97,11 @@ class SolverConfig(eqx.Module):
     TCP weight multiplied by ``tcp_escalation``, up to ``max_escalations`` times."""
     tcp_escalation: float = eqx.field(static=True, default=4.0)
     max_escalations: int = eqx.field(static=True, default=3)
+    escalation_min_gain: float = eqx.field(static=True, default=0.002)
+    """The re-solve also stops once a round brings the TCP less than this much (m) closer: the
+    target then lies outside the arm's bounded workspace, and further rounds would only bend the
+    posture for a few tenths of a millimetre (measured on Bandai's right-hand wave: rounds gain 7,
+    1.1 and 0.2 mm, the last costing a third of the frame's solve time)."""
 
     def __check_init__(self):
         if self.bounds not in BOUND_METHODS:
@@ -106,7 +111,7 @@ class SolverConfig(eqx.Module):
                 f"SolverConfig.candidates must be one of {CANDIDATE_METHODS}, got {self.candidates!r}"
             )
         for name in ("tcp_weight", "unmeasured_weight", "eps1", "eps2", "damping_tau", "reach_tolerance",
-                     "tcp_escalation"):
+                     "tcp_escalation", "escalation_min_gain"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"SolverConfig.{name} must be a finite number >= 0, got {v!r}")
@@ -546,17 +551,23 @@ def _mid_range(kin: ArmKinematics) -> Array:
     return jnp.where(jnp.isfinite(kin.lower) & jnp.isfinite(kin.upper), 0.5 * (kin.lower + kin.upper), 0.0)
 
 
-def _pure_position(kin: ArmKinematics, target: Array, start: Array, config: SolverConfig) -> Array:
-    """Whether a bounded pure-position LM gets the TCP within ``reach_tolerance`` of ``target``
-    from ``start`` or, failing that, from the middle of the joint ranges (two starts: a single
-    local solve can stop in a local minimum). Targets beyond :func:`reach_bound` are not solved."""
+def reach_distance(kin: ArmKinematics, target: Array, start: Array, config: SolverConfig) -> Array:
+    """How close a bounded configuration gets the TCP to ``target`` (m), as far as the
+    reachability check looks: a bounded pure-position LM from ``start`` and, when that stays
+    farther than ``reach_tolerance``, from the middle of the joint ranges (two starts: a single
+    local solve can stop in a local minimum); the better of the two. A solve stops once within
+    ``reach_tolerance``; for targets beyond :func:`reach_bound` (by more than the tolerance) the
+    bound's gap is returned, a lower bound, without solving."""
     tol = config.reach_tolerance
+    centre, radius = reach_bound(kin)
+    gap = jnp.sqrt(jnp.sum((target - centre) ** 2)) - radius
 
     def solve():
-        ok = _position_error(kin, target, start, config) <= tol
-        return jax.lax.cond(ok, lambda: ok, lambda: _position_error(kin, target, _mid_range(kin), config) <= tol)
+        d1 = _position_error(kin, target, start, config)
+        return jax.lax.cond(d1 <= tol, lambda: d1,
+                            lambda: jnp.minimum(d1, _position_error(kin, target, _mid_range(kin), config)))  # fmt: skip
 
-    return jax.lax.cond(beyond_reach(kin, target, tol), lambda: jnp.array(False), solve)
+    return jax.lax.cond(gap > tol, lambda: gap.astype(start.dtype), solve)
 
 
 def reachable(kin: ArmKinematics, target: Array, start: Array, error: Array, config: SolverConfig) -> Array:
@@ -564,7 +575,18 @@ def reachable(kin: ArmKinematics, target: Array, start: Array, error: Array, con
     tol = config.reach_tolerance
     if not config.check_reachability:
         return error <= tol
-    return jax.lax.cond(error <= tol, lambda: jnp.array(True), lambda: _pure_position(kin, target, start, config))
+    return jax.lax.cond(error <= tol, lambda: jnp.array(True),
+                        lambda: reach_distance(kin, target, start, config) <= tol)  # fmt: skip
+
+
+def escalates(config: SolverConfig) -> bool:
+    """Whether ``config`` turns the goal-directed re-solve on."""
+    return math.isfinite(config.tcp_tolerance) and config.max_escalations > 0
+
+
+def lm_only(config: SolverConfig) -> SolverConfig:
+    """``config`` with the reachability check and the re-solve off (Eqs. 2-12 alone)."""
+    return dataclasses.replace(config, check_reachability=False, tcp_tolerance=math.inf)
 
 
 def solve_arm(
@@ -584,9 +606,29 @@ def solve_arm(
     extra = warm if (warm is not None and config.warm_start) else None
     init = initial_estimate(kin, frame, config.tcp_weight, config.candidates, extra)
     q, steps = _lm(config, kin, frame, init, config.tcp_weight)
-    if math.isfinite(config.tcp_tolerance) and config.max_escalations > 0:
-        q, steps = escalate(config, kin, frame, q, steps)
-    return _solution(config, kin, frame, q, init, steps)
+    return finish_arm(config, kin, frame, q, init, steps)
+
+
+def finish_arm(config: SolverConfig, kin: ArmKinematics, frame: ArmFrame, q: Array, init: Array,
+               steps: Array) -> ArmSolution:  # fmt: skip
+    """From the LM optimum ``q`` of Eq. 8 to the :class:`ArmSolution`: the reachability check (when
+    the optimum misses by more than ``reach_tolerance``) and then the goal-directed re-solve
+    (:func:`escalate`), which only runs when the check found a bounded configuration within
+    ``tcp_tolerance`` of the target: otherwise no re-solve can meet the tolerance, and Eq. 8's
+    optimum stands (measured on Bandai's right-hand wave, 41 % of its frames out of ARMAR-IIIb's
+    joint ranges: the rounds brought the hand 8 mm nearer for a 130 mm miss, and cost half the
+    frame's solve time)."""
+    err = jnp.sqrt(jnp.sum((arm_tcp(kin, q) - frame.target) ** 2))
+    tol = config.reach_tolerance
+    if config.check_reachability:
+        dist = jax.lax.cond(err <= tol, lambda: err, lambda: reach_distance(kin, frame.target, q, config))
+        gate = dist <= config.tcp_tolerance
+    else:
+        dist, gate = err, jnp.array(True)
+    if escalates(config):
+        q, steps = escalate(config, kin, frame, q, steps, gate)
+    sol = _solution(config, kin, frame, q, init, steps)
+    return sol._replace(reachable=(sol.tcp_error <= tol) | (dist <= tol))
 
 
 def _lm(config: SolverConfig, kin: ArmKinematics, frame: ArmFrame, start: Array, tcp_weight) -> tuple[Array, Array]:
@@ -597,25 +639,31 @@ def _lm(config: SolverConfig, kin: ArmKinematics, frame: ArmFrame, start: Array,
                                  max_steps=config.max_steps, tau=config.damping_tau)  # fmt: skip
 
 
-def escalate(config: SolverConfig, kin: ArmKinematics, frame: ArmFrame, q: Array, steps: Array) -> tuple[Array, Array]:
-    """Re-solve with a raised TCP weight while the TCP misses by more than ``tcp_tolerance``
-    (the goal-directed extension of :class:`SolverConfig`; a ``while_loop``, usually 0 rounds)."""
+def escalate(config: SolverConfig, kin: ArmKinematics, frame: ArmFrame, q: Array, steps: Array,
+             gate: Array | bool = True) -> tuple[Array, Array]:  # fmt: skip
+    """Re-solve with a raised TCP weight while the TCP misses by more than ``tcp_tolerance`` and
+    the previous round brought it at least ``escalation_min_gain`` closer (the goal-directed
+    extension of :class:`SolverConfig`; a ``while_loop``, usually 0 rounds); none when ``gate``
+    is false."""
 
     def err(q):
         return jnp.sqrt(jnp.sum((arm_tcp(kin, q) - frame.target) ** 2))
 
     def cond(c):
-        q, _, k, w = c
-        return (k < config.max_escalations) & (err(q) > config.tcp_tolerance)
+        _, _, k, _, e, gain = c
+        return (k < config.max_escalations) & (e > config.tcp_tolerance) & (gain >= config.escalation_min_gain)
 
     def body(c):
-        q, s, k, w = c
+        q, s, k, w, e, _ = c
         w = w * config.tcp_escalation
         q, s2 = _lm(config, kin, frame, q, w)
-        return q, s + s2, k + 1, w
+        e2 = err(q)
+        return q, s + s2, k + 1, w, e2, e - e2
 
     w0 = jnp.asarray(config.tcp_weight, q.dtype)
-    q, steps, _, _ = jax.lax.while_loop(cond, body, (q, steps, jnp.array(0), w0))
+    inf = jnp.asarray(jnp.inf, q.dtype)
+    e0 = jnp.where(gate, err(q), -inf)  # -inf: no round
+    q, steps, _, _, _, _ = jax.lax.while_loop(cond, body, (q, steps, jnp.array(0), w0, e0, inf))
     return q, steps
 
 
@@ -626,7 +674,7 @@ def _solution(config: SolverConfig, kin: ArmKinematics, frame: ArmFrame, q: Arra
     err = jnp.sqrt(jnp.sum((tcp - frame.target) ** 2))
     r = _arm_residuals(q, (kin, ref, frame.target, frame.weights, config.tcp_weight))
     return ArmSolution(q=q, tcp=tcp, tcp_error=err, objective=jnp.sum(r * r), initial=init,
-                       num_steps=steps, reachable=reachable(kin, frame.target, q, err, config))  # fmt: skip
+                       num_steps=steps, reachable=err <= config.reach_tolerance)  # fmt: skip
 
 
 def stackable(kins: tuple[ArmKinematics, ...]) -> bool:
@@ -648,20 +696,24 @@ def solve_arms(
 
     Arms with one chain structure are vmapped (unless ``vmap_arms=False``: one frame at a time, the
     arms solved one after the other do not iterate as long as the slower one); the reachability
-    check runs after the vmap, one ``lax.cond`` per arm, so that the pure-position solve only runs
-    for arms that miss their target (under vmap a cond would run both branches).
+    check and the re-solve (:func:`finish_arm`) run after the vmap, one ``lax.cond`` per arm, so
+    that the pure-position solve only runs for arms that miss their target (under vmap a cond
+    would run both branches).
     """
     fn = solve_arm if solver is None else solver
-    quick = dataclasses.replace(config, check_reachability=False)
-    if vmap_arms and len(kins) > 1 and stackable(kins):
-        stack = lambda xs: jax.tree.map(lambda *v: jnp.stack(v), *xs)  # noqa: E731
-        if warm is None:
-            sol = jax.vmap(lambda k, f: fn(quick, k, f))(stack(kins), stack(frames))
-        else:
-            sol = jax.vmap(lambda k, f, w: fn(quick, k, f, w))(stack(kins), stack(frames), warm)
+    warm_of = lambda a: None if warm is None else warm[a]  # noqa: E731
+    stack = lambda xs: jax.tree.map(lambda *v: jnp.stack(v), *xs)  # noqa: E731
+    if not (vmap_arms and len(kins) > 1 and stackable(kins)):
+        return stack([fn(config, k, f, warm_of(a)) for a, (k, f) in enumerate(zip(kins, frames))])
+    inner = lm_only(config)
+    if warm is None:
+        sol = jax.vmap(lambda k, f: fn(inner, k, f))(stack(kins), stack(frames))
     else:
-        sols = [fn(quick, k, f, None if warm is None else warm[a]) for a, (k, f) in enumerate(zip(kins, frames))]
-        sol = jax.tree.map(lambda *v: jnp.stack(v), *sols)
+        sol = jax.vmap(lambda k, f, w: fn(inner, k, f, w))(stack(kins), stack(frames), warm)
+    arm = lambda a: jax.tree.map(lambda x: x[a], sol)  # noqa: E731
+    if fn is solve_arm:
+        return stack([finish_arm(config, k, f, arm(a).q, arm(a).initial, arm(a).num_steps)
+                      for a, (k, f) in enumerate(zip(kins, frames))])  # fmt: skip
     if config.check_reachability:
         reach = [reachable(k, f.target, sol.q[a], sol.tcp_error[a], config)
                  for a, (k, f) in enumerate(zip(kins, frames))]  # fmt: skip

@@ -240,3 +240,80 @@ def test_reach_bound_contains_sampled_tcps_and_is_tight():
         assert dist.max() > 0.9 * radius
         assert bool(beyond_reach(kins[a], jnp.asarray(centre + [0.0, 0.0, radius + 0.01]), 1e-3))
         assert not bool(beyond_reach(kins[a], jnp.asarray(centre + [0.0, 0.0, radius]), 1e-3))
+
+
+def _escalation_frames(robot, kins):
+    """Arm 0 frames: a reachable target far from the reference posture (the optimum of Eq. 8 misses
+    it by more than the tolerance), one inside the reach bound but outside the joint ranges, and
+    one 2 m away (beyond the reach bound)."""
+    arm, kin = robot.arms[0], kins[0]
+    lo, hi = np.asarray(arm.lower), np.asarray(arm.upper)
+    ref = np.clip(np.asarray(arm.reference), lo, hi)
+    qt = np.clip(ref + np.array([0.6, 0.4, -0.5, 0.5, 0.0, 0.0, 0.0]), lo, hi)
+    behind = ref.copy()
+    behind[0] = hi[0] + 2.0  # far past the first joint's range
+    targets = [_tree_tcp(arm, qt), _tree_tcp(arm, behind), np.array([0.0, 0.0, -2.0])]
+    return [ArmFrame(jnp.asarray(ref), jnp.asarray(ref), jnp.asarray(t), jnp.ones(7)) for t in targets]
+
+
+def test_re_solve_runs_only_where_a_bounded_configuration_meets_the_tolerance():
+    from retarget._solve import reach_distance
+
+    robot, kins = armar()
+    kin = kins[0]
+    cfg = SolverConfig(tcp_weight=1.0, tcp_tolerance=0.02)
+    plain = dataclasses.replace(cfg, tcp_tolerance=math.inf)
+    solve = eqx.filter_jit(lambda c, k, fr: solve_arm(c, k, fr))
+    reach, inside, far = _escalation_frames(robot, kins)
+    a, b = solve(plain, kin, reach), solve(cfg, kin, reach)
+    assert float(a.tcp_error) > 0.02 and float(b.tcp_error) <= 0.02  # the re-solve met the tolerance
+    assert bool(a.reachable) and bool(b.reachable)
+    for frame in (inside, far):
+        a, b = solve(plain, kin, frame), solve(cfg, kin, frame)
+        d = float(eqx.filter_jit(reach_distance)(kin, frame.target, a.q, cfg))
+        assert d > 0.02  # no bounded configuration found within the tolerance ...
+        np.testing.assert_array_equal(np.asarray(a.q), np.asarray(b.q))  # ... so no re-solve ran
+        assert int(a.num_steps) == int(b.num_steps) and not bool(b.reachable)
+
+
+def test_re_solve_stops_when_a_round_gains_too_little():
+    """escalation_min_gain: after a round that brought the TCP less than it nearer, no more rounds."""
+    from retarget._solve import _lm, escalate
+
+    robot, kins = armar()
+    kin = kins[0]
+    frame = _escalation_frames(robot, kins)[0]
+    cfg = SolverConfig(tcp_weight=1.0, tcp_tolerance=1e-9, max_escalations=3, escalation_min_gain=10.0)
+    q0, s0 = eqx.filter_jit(lambda k: _lm(cfg, k, frame, frame.reference, 1.0))(kin)
+    q1, _ = eqx.filter_jit(lambda k: _lm(cfg, k, frame, q0, 4.0))(kin)  # one round by hand
+    q, _ = eqx.filter_jit(lambda k: escalate(cfg, k, frame, q0, s0))(kin)
+    np.testing.assert_allclose(np.asarray(q), np.asarray(q1), atol=1e-12)
+    q_all, _ = eqx.filter_jit(lambda k: escalate(dataclasses.replace(cfg, escalation_min_gain=0.0), k, frame, q0, s0))(kin)
+    assert not np.allclose(np.asarray(q_all), np.asarray(q1), atol=1e-9)  # without the rule, more rounds
+
+
+def test_batch_retarget_finishes_frames_as_the_per_frame_solve():
+    """retarget()'s staged host passes (check, then re-solve) give solve_arm's per-frame results."""
+    from retarget import RetargetProblem, retarget
+
+    robot, kins = armar()
+    frames = _escalation_frames(robot, kins)
+    n_frames = len(frames)
+    arm0 = np.asarray(robot.arms[0].joint_index)
+    reference = np.tile(np.clip(np.asarray(robot.reference), robot.tree.lower, robot.tree.upper), (n_frames, 1))
+    reference[:, arm0] = np.stack([np.asarray(f.reference) for f in frames])
+    targets = np.zeros((n_frames, len(robot.arms), 3))
+    for a, arm in enumerate(robot.arms):  # the other arm: its reference posture's own TCP
+        targets[:, a] = _tree_tcp(arm, np.clip(reference[:, np.asarray(arm.joint_index)], arm.lower, arm.upper))
+    targets[:, 0] = np.stack([np.asarray(f.target) for f in frames])
+    problem = RetargetProblem(timestamps=np.arange(n_frames) / 30.0, reference=jnp.asarray(reference),
+                              targets=jnp.asarray(targets), weights=jnp.ones((len(robot.arms), 7)),
+                              measured=np.ones(robot.num_joints, bool), height=1.75,
+                              human_arm_length=np.full(len(robot.arms), 0.6))  # fmt: skip
+    cfg = SolverConfig(tcp_weight=1.0, tcp_tolerance=0.02)
+    res = retarget(robot, problem, cfg)
+    solve = eqx.filter_jit(lambda k, fr: solve_arm(cfg, k, fr))
+    for t, frame in enumerate(frames):
+        one = solve(kins[0], frame)
+        np.testing.assert_allclose(res.q[t, arm0], np.asarray(one.q), atol=1e-6)  # vmap vs single: rounding
+        assert bool(res.reachable[t, 0]) == bool(one.reachable)
