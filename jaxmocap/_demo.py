@@ -2,42 +2,18 @@
 
 from __future__ import annotations
 
-import json
 import pathlib
 import time
 
 import numpy as np
+
+from ._atomic import atomic_path, write_json
 
 
 def _prepare(out: pathlib.Path, force: bool) -> None:
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
         raise FileExistsError(f"output folder exists and is not empty: {out} (use --force to write into it)")
     out.mkdir(parents=True, exist_ok=True)
-
-
-def atomic_path(path: pathlib.Path):
-    """Context manager: yields a temporary name beside ``path`` and renames it to ``path`` only
-    when the block completes, so an interrupted run never leaves a half-written file that looks
-    complete."""
-    import contextlib
-    import os
-
-    @contextlib.contextmanager
-    def cm():
-        tmp = path.with_name(f".{path.stem}.part{path.suffix}")
-        try:
-            yield tmp
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
-
-    return cm()
-
-
-def write_json(path: pathlib.Path, data: dict) -> None:
-    """``data`` as indented JSON, written atomically (:func:`atomic_path`)."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(json.dumps(data, indent=2) + "\n")
 
 
 def _write_tracking(out: pathlib.Path, res) -> None:

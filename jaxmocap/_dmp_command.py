@@ -12,7 +12,12 @@ import pathlib
 
 import numpy as np
 
+from ._atomic import atomic_paths
+
+
 TIME_COLUMNS = ("time_s", "t", "time")
+OUTPUT_NAMES = ("dmp.npz", "rollout.csv", "dmp.png", "summary.json")
+"""The files of a run, summary.json last: it is the last to appear under its name."""
 
 
 def read_demonstration(path: str | pathlib.Path, columns: list[str] | None = None,
@@ -115,7 +120,7 @@ def run_dmp_command(args) -> int:
     if args.basis < 2 or args.basis > len(t):
         raise ValueError(f"--basis must be between 2 and the number of samples ({len(t)}), got {args.basis}")
     out = pathlib.Path(args.out)
-    outputs = [out / n for n in ("dmp.npz", "rollout.csv", "dmp.png", "summary.json")]
+    outputs = [out / n for n in OUTPUT_NAMES]
     if any(o.resolve() == pathlib.Path(args.demo).resolve() for o in outputs):
         raise ValueError(f"--out {out} would overwrite the demonstration {args.demo}")
     _prepare(out, args.force)
@@ -126,20 +131,32 @@ def run_dmp_command(args) -> int:
     new = dmp.rollout(model, start, goal, tau, num_steps=steps, dt=dt)
     repro_err = float(np.max(np.linalg.norm(np.asarray(repro.y) - y, axis=-1)))
     goal_err = float(np.linalg.norm(np.asarray(new.y)[-1] - goal))
-    np.savez(out / "dmp.npz", weights=np.asarray(model.weights), start=np.asarray(model.start),
-             goal=np.asarray(model.goal), tau=np.asarray(model.tau), variant=model.variant,
-             alpha_z=model.alpha_z, beta_z=model.beta_z, alpha_x=model.alpha_x, overlap=model.overlap,
-             names=np.asarray(names))  # fmt: skip
-    rows = np.concatenate([np.asarray(new.t)[:, None], np.asarray(new.y), np.asarray(new.yd)], axis=1)
-    header = ["time_s", *names, *[f"{n}_velocity" for n in names]]
-    np.savetxt(out / "rollout.csv", rows, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
-    _plot(out / "dmp.png", t - t[0], y, np.asarray(repro.y), np.asarray(new.t), np.asarray(new.y), names)
     summary = {"demo": str(args.demo), "samples": int(len(t)), "dofs": names, "num_basis": args.basis,
-               "reproduction_err_max": repro_err, "goal": goal.tolist(), "goal_err": goal_err, "tau_s": tau}  # fmt: skip
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+               "reproduction_err_max": repro_err, "goal": goal.tolist(), "goal_err": goal_err,
+               "tau_s": tau}  # fmt: skip
+    # all four appear under their names only once all are written: an interrupted run leaves
+    # no dmp.npz without its rollout and summary
+    with atomic_paths(*outputs) as (npz_path, csv_path, png_path, json_path):
+        _save_model(npz_path, model, names)
+        _save_rollout(csv_path, new, names)
+        _plot(png_path, t - t[0], y, np.asarray(repro.y), np.asarray(new.t), np.asarray(new.y), names)
+        json_path.write_text(json.dumps(summary, indent=2) + "\n")
     print(f"jaxmocap dmp: {len(t)} samples x {d} DoF -> {out} (reproduction max err {repro_err:.2e}, "
           f"goal err {goal_err:.2e}, in the demonstration's units)")  # fmt: skip
     return 0
+
+
+def _save_model(path, model, names) -> None:
+    np.savez(path, weights=np.asarray(model.weights), start=np.asarray(model.start),
+             goal=np.asarray(model.goal), tau=np.asarray(model.tau), variant=model.variant,
+             alpha_z=model.alpha_z, beta_z=model.beta_z, alpha_x=model.alpha_x, overlap=model.overlap,
+             names=np.asarray(names))  # fmt: skip
+
+
+def _save_rollout(path, rollout, names) -> None:
+    rows = np.concatenate([np.asarray(rollout.t)[:, None], np.asarray(rollout.y), np.asarray(rollout.yd)], axis=1)
+    header = ["time_s", *names, *[f"{n}_velocity" for n in names]]
+    np.savetxt(path, rows, delimiter=",", header=",".join(header), comments="", fmt="%.9g")
 
 
 def _plot(path, t, y, repro, t_new, y_new, names) -> None:

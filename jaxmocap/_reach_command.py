@@ -6,7 +6,6 @@ moves -> a DMP reach learned from one demonstration, sent to the object -> arm I
 
 from __future__ import annotations
 
-import json
 import pathlib
 
 
@@ -33,6 +32,7 @@ def add_reach_parser(sub) -> None:
 
 
 def run_reach_command(args) -> int:
+    from ._atomic import write_json
     from ._demo import _prepare
     from .reaching import read_object_model, run_reach
 
@@ -50,5 +50,5 @@ def run_reach_command(args) -> int:
     print("  " + ", ".join(f"{k} {summary[k]:.3g}" if isinstance(summary[k], float) else f"{k} {summary[k]}"
                            for k in keys))  # fmt: skip
     if not (out / "summary.json").is_file():
-        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+        write_json(out / "summary.json", summary, default=str)
     return 0

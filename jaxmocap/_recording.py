@@ -8,16 +8,21 @@ Layout (DESIGN.md)::
       left/000000.png   numbered PNGs (or left.mp4 / right.mp4)
       right/000000.png
       gt.npz            optional ground truth (keys in GT_KEYS)
+      scene.json        optional description of how it was made (e.g. the synthetic scene)
 
 Images are RGB ``uint8`` arrays ``(H, W, 3)`` in memory (OpenCV's BGR only on disk). The reader
-streams frames in chunks, so a long video is never loaded whole.
+streams frames in chunks, so a long video is never loaded whole. The writer builds the folder
+under a temporary name and publishes it only when it is complete (:class:`RecordingWriter`).
 """
 
 from __future__ import annotations
 
+import json
 import os
 import pathlib
 import re
+import shutil
+import tempfile
 from collections.abc import Iterator
 from typing import NamedTuple
 
@@ -129,15 +134,6 @@ def _read_fps(calib: pathlib.Path) -> float | None:
     return float(fps)
 
 
-def _prepare_output_dir(out: pathlib.Path, force: bool) -> None:
-    if out.exists():
-        if not out.is_dir():
-            raise FileExistsError(f"output path exists and is not a folder: {out}")
-        if any(out.iterdir()) and not force:
-            raise FileExistsError(f"output folder exists and is not empty: {out} (use --force to write into it)")
-    out.mkdir(parents=True, exist_ok=True)
-
-
 def _check_image(img: np.ndarray, size: tuple[int, int], what: str) -> np.ndarray:
     img = np.asarray(img)
     w, h = size
@@ -148,8 +144,86 @@ def _check_image(img: np.ndarray, size: tuple[int, int], what: str) -> np.ndarra
     return img
 
 
+# ----------------------------------------------------------------------------- writing
+
+CALIB_NAME = "calib.yaml"
+FRAME_FOLDERS = ("left", "right")
+RECORDING_FILES = (CALIB_NAME, "left.mp4", "right.mp4", "gt.npz", "scene.json")
+"""The files of a recording besides the frame folders: what ``force`` may replace, nothing else."""
+
+
+def check_output_folder(out: str | os.PathLike, force: bool) -> None:
+    """Refuse an output folder :class:`RecordingWriter` must not write: a path that is not a
+    folder, a non-empty folder without ``force``, and with ``force`` a folder whose recording
+    items hold something the writer would have to delete but did not write (see
+    :func:`_check_replaceable`). Nothing is written; callers check before costly work."""
+    out = pathlib.Path(out)
+    if out.exists() and not out.is_dir():
+        raise FileExistsError(f"output path exists and is not a folder: {out}")
+    if out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise FileExistsError(f"output folder exists and is not empty: {out} (use --force to write into it)")
+        _check_replaceable(out)
+
+
+def _check_replaceable(out: pathlib.Path) -> None:
+    """``force`` replaces only a recording's own items; anything else inside them is the user's,
+    so it stops the writer instead of being deleted."""
+    for side in FRAME_FOLDERS:
+        folder = out / side
+        if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
+            raise FileExistsError(f"{folder} is not a recording's frame folder; --force will not replace it")
+        for p in sorted(folder.iterdir()) if folder.is_dir() else ():
+            if p.is_symlink() or not p.is_file() or not _PNG.match(p.name):
+                raise FileExistsError(f"{p} is not a frame PNG of a recording; --force replaces only a "
+                                      "recording's own files: move it out of the folder first")  # fmt: skip
+    for name in RECORDING_FILES:
+        p = out / name
+        if p.exists() and not p.is_file():
+            raise FileExistsError(f"{p} is not a recording's file; --force will not replace it")
+
+
+def _remove_recording(out: pathlib.Path) -> None:
+    """Delete the recording items of ``out`` (and nothing else); calib.yaml goes first, so an
+    interruption midway leaves a folder that :func:`open_recording` refuses."""
+    _check_replaceable(out)  # again: the user may have put a file there while we rendered
+    for name in RECORDING_FILES:
+        (out / name).unlink(missing_ok=True)
+    for side in FRAME_FOLDERS:
+        folder = out / side
+        if folder.is_dir():
+            for p in folder.iterdir():
+                p.unlink()
+            folder.rmdir()
+
+
+def _publish(work: pathlib.Path, out: pathlib.Path) -> None:
+    """Move a finished recording from its temporary folder to ``out``.
+
+    A new ``out`` is one atomic rename of the folder. Into an existing folder (empty, or with
+    ``force``) the old recording's items are replaced one by one and calib.yaml comes last, so
+    the folder reads as a recording only once it is complete; the user's other files stay.
+    """
+    if not out.exists():
+        os.rename(work, out)
+        return
+    _remove_recording(out)
+    names = sorted(p.name for p in work.iterdir() if p.name != CALIB_NAME) + [CALIB_NAME]
+    for name in names:
+        os.rename(work / name, out / name)
+    work.rmdir()
+
+
 class RecordingWriter:
     """Writes a stereo recording frame by frame (context manager).
+
+    Everything is written into a hidden temporary folder beside ``out``
+    (``.NAME.partial-XXXX``) that becomes ``out`` only in a successful :meth:`close` (the end
+    of the ``with`` block without an exception): an interrupted writer never leaves a folder
+    that :func:`open_recording` reads as a (shorter) recording. On an exception the temporary
+    folder is removed; a killed process leaves only it. An existing non-empty ``out`` is refused
+    unless ``force``; then its recording items (``left/`` ``right/`` frame PNGs,
+    :data:`RECORDING_FILES`) are replaced at the close and any other file in it is kept.
 
     Example::
 
@@ -164,38 +238,84 @@ class RecordingWriter:
         self.out = pathlib.Path(out)
         if not (np.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be positive, got {fps}")
-        _prepare_output_dir(self.out, force)
+        check_output_folder(self.out, force)
         self.rig, self.fps, self.video = rig, float(fps), video
         self.size = rig.left.image_size
         self.count = 0
         self._writers = None
-        write_stereo_calibration(self.out / "calib.yaml", rig, overwrite=force, extra={"fps": self.fps})
-        if video:
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        # a sibling of out: same file system, so publishing is a rename, not a copy
+        self._work: pathlib.Path | None = pathlib.Path(
+            tempfile.mkdtemp(prefix=f".{self.out.name}.partial-", dir=self.out.parent)
+        )
+        try:
+            self._start()
+        except BaseException:
+            self.abort()
+            raise
+
+    def _start(self) -> None:
+        write_stereo_calibration(self._work / CALIB_NAME, self.rig, extra={"fps": self.fps})
+        if self.video:
             fourcc = cv2.VideoWriter_fourcc(*"mp4v")
-            self._writers = [cv2.VideoWriter(str(self.out / f"{s}.mp4"), fourcc, self.fps, self.size)
-                             for s in ("left", "right")]  # fmt: skip
+            self._writers = [cv2.VideoWriter(str(self._work / f"{s}.mp4"), fourcc, self.fps, self.size)
+                             for s in FRAME_FOLDERS]  # fmt: skip
             if not all(w.isOpened() for w in self._writers):
                 raise ValueError(f"{self.out}: OpenCV could not open an mp4 writer")
         else:
-            for s in ("left", "right"):
-                (self.out / s).mkdir(exist_ok=True)
+            for s in FRAME_FOLDERS:
+                (self._work / s).mkdir()
+
+    @property
+    def _folder(self) -> pathlib.Path:
+        if self._work is None:
+            raise ValueError(f"{self.out}: the recording writer is closed")
+        return self._work
 
     def add(self, left: np.ndarray, right: np.ndarray) -> None:
         imgs = [_check_image(left, self.size, "left"), _check_image(right, self.size, "right")]
-        for side, img, k in zip(("left", "right"), imgs, range(2)):
+        folder = self._folder
+        for side, img, k in zip(FRAME_FOLDERS, imgs, range(2)):
             bgr = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
             if self._writers is not None:
                 self._writers[k].write(bgr)
-            else:
-                cv2.imwrite(str(self.out / side / f"{self.count:06d}.png"), bgr)
+                continue
+            path = folder / side / f"{self.count:06d}.png"
+            if not cv2.imwrite(str(path), bgr):  # OpenCV reports a failed write only by its result
+                raise OSError(f"{path}: OpenCV could not write the frame")
         self.count += 1
 
     def set_ground_truth(self, gt: GroundTruth) -> None:
         if gt.num_frames != self.count:
             raise ValueError(f"ground truth has {gt.num_frames} frames, the recording {self.count}")
-        write_ground_truth(self.out / "gt.npz", gt)
+        write_ground_truth(self._folder / "gt.npz", gt)
+
+    def set_metadata(self, meta: dict) -> None:
+        """Store a JSON-able description of how the recording was made as ``scene.json``
+        (e.g. :meth:`jaxmocap.scene.Scene.metadata`); it is published with the frames."""
+        (self._folder / "scene.json").write_text(json.dumps(meta, indent=2) + "\n")
 
     def close(self) -> None:
+        """Finish the recording and move it to ``out``; a second call does nothing."""
+        if self._work is None:
+            return
+        try:
+            self._release()
+            _publish(self._work, self.out)
+        except BaseException:
+            self.abort()
+            raise
+        self._work = None
+
+    def abort(self) -> None:
+        """Discard the recording: remove the writer's own temporary folder (never ``out``)."""
+        if self._work is None:
+            return
+        self._release()
+        shutil.rmtree(self._work, ignore_errors=True)
+        self._work = None
+
+    def _release(self) -> None:
         if self._writers is not None:
             for w in self._writers:
                 w.release()
@@ -204,8 +324,11 @@ class RecordingWriter:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, exc_type, exc, tb):
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
         return False
 
 

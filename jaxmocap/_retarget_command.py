@@ -96,7 +96,8 @@ def add_retarget_parser(sub) -> None:
 def run_retarget_command(args) -> int:
     import retarget
 
-    from ._demo import _prepare, write_json
+    from ._atomic import write_json
+    from ._demo import _prepare
 
     if not args.rate > 0:
         raise ValueError(f"--rate must be positive, got {args.rate}")
@@ -171,7 +172,7 @@ def write_retarget_outputs(out: pathlib.Path, motion, result, robot, rate: float
         t_ctrl, q_ctrl = np.asarray(traj.times), np.asarray(traj.q)
     else:
         t_ctrl, q_ctrl = t, np.asarray(result.q)
-    from ._demo import atomic_path
+    from ._atomic import atomic_path
 
     with atomic_path(out / "robot_trajectory.npz") as tmp:
         np.savez(tmp, joint_names=np.asarray(names), t=t, q=result.q, t_control=t_ctrl,

@@ -38,8 +38,9 @@ def add_track_parser(sub) -> None:
 def run_track(args) -> int:
     import jax.random as jr
 
+    from ._atomic import write_json
     from ._capture import _model_for_recording, track
-    from ._demo import _prepare, _tracking_errors, _write_tracking, write_json
+    from ._demo import _prepare, _tracking_errors, _write_tracking
     from ._recording import open_recording
     from .tracker import TrackerConfig
 

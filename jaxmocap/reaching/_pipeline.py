@@ -23,6 +23,7 @@ import numpy as np
 
 from kinematics import Armar3b, armar3b, forward_kinematics
 
+from .._atomic import atomic_paths
 from ._eyes import EyeCalibration, eye_calibration, eye_rig, with_head
 from ._gaze import GazeConfig, GazeState, fixation_errors, gaze_step
 from ._reach import (
@@ -346,43 +347,56 @@ def run_reach(
     }
     if plan is not None:
         arrays.update(dmp_path=np.asarray(plan.dmp_path), plan_t=np.asarray(plan.t), hand=np.asarray(plan.hand))
-    np.savez(out / "trajectory.npz", **arrays)
     head_names = [robot.tree.joint_names[j] for j in robot.head]
     arm_names = [robot.tree.joint_names[j] for j in rarm.joint_index]
-    with open(out / "trajectory.csv", "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["t_s", "phase", *head_names, *arm_names, "hand_closure", "tcp_x_m", "tcp_y_m", "tcp_z_m",
-                    "estimate_x_m", "estimate_y_m", "estimate_z_m", "seen", "gaze_err_left_px",
-                    "gaze_err_right_px"])  # fmt: skip
-        for k in range(n):
-            w.writerow([f"{rec['t'][k]:.4f}", rec["phase"][k], *[f"{v:.6f}" for v in head[k]],
-                        *[f"{v:.6f}" for v in q_arm[k]], f"{rec['closure'][k]:.4f}",
-                        *[f"{v:.5f}" for v in tcp_all[k]], *[f"{v:.5f}" for v in est[k]], int(seen_arr[k]),
-                        *[f"{v:.3f}" for v in gaze_px[k]]])  # fmt: skip
     if plan is not None:
-        plot_reach(out / "reach.png", {
+        figure = {
             "t": np.asarray(plan.t), "tcp": np.asarray(plan.tcp), "dmp_path": np.asarray(plan.dmp_path),
             "object": obj, "t_all": arrays["t"], "head": head, "estimate_error_mm": est_err,
             "gaze_error_px": gaze_px.mean(1), "closure": np.asarray(plan.closure),
             "dmp_goal": np.asarray(plan.dmp_goal), "trigger_time": float(plan.trigger_time),
-        })  # fmt: skip
+        }  # fmt: skip
     else:
-        plot_reach(out / "reach.png", {
+        figure = {
             "t": arrays["t"], "tcp": tcp_all, "dmp_path": tcp_all, "object": obj, "t_all": arrays["t"],
             "head": head, "estimate_error_mm": est_err, "gaze_error_px": gaze_px.mean(1),
             "closure": arrays["closure"], "dmp_goal": tcp_all[-1], "trigger_time": float("inf"),
-        })  # fmt: skip
-    if video:
-        stride = 2 if quick else 1
-        frames_video = []
-        for k in range(0, n, stride):
-            fix = est[k] if rec["seen"][k] else None
-            cap = f"t={rec['t'][k]:.2f}s {rec['phase'][k]}" + (" GRASP" if rec["closure"][k] > 0 else "")
-            stick = draw_robot(cam, frames_all[k], robot.tree.parents, robot.tree.frame_names, scene=scene,
-                               estimate=fix, fixation=fix, closure=rec["closure"][k], side=arm, text=cap)  # fmt: skip
-            frames_video.append(compose_frame(stick, eye_images[k], rec["det"][k] if rec["seen"][k] else None))
-        write_video(out / "reach.mp4", frames_video, fps=1.0 / (dt * stride))
-    summary["files"] = [f for f in OUTPUT_FILES if (out / f).exists() or f == "summary.json"]
-    summary["wall_time_s"] = time.perf_counter() - t_start
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        }  # fmt: skip
+    files = [f for f in OUTPUT_FILES if video or f != "reach.mp4"]
+    summary["files"] = files
+    # every file is written under a temporary name and all are renamed together at the end
+    # (summary.json last): an interrupted run leaves no output that looks complete
+    with atomic_paths(*(out / f for f in files)) as tmps:
+        tmp = dict(zip(files, tmps))
+        np.savez(tmp["trajectory.npz"], **arrays)
+        _write_trajectory_csv(tmp["trajectory.csv"], rec, head_names, arm_names, head, q_arm, tcp_all, est,
+                              seen_arr, gaze_px)  # fmt: skip
+        plot_reach(tmp["reach.png"], figure)
+        if video:
+            stride = 2 if quick else 1
+            frames_video = []
+            for k in range(0, n, stride):
+                fix = est[k] if rec["seen"][k] else None
+                cap = f"t={rec['t'][k]:.2f}s {rec['phase'][k]}" + (" GRASP" if rec["closure"][k] > 0 else "")
+                stick = draw_robot(cam, frames_all[k], robot.tree.parents, robot.tree.frame_names, scene=scene,
+                                   estimate=fix, fixation=fix, closure=rec["closure"][k], side=arm,
+                                   text=cap)  # fmt: skip
+                frames_video.append(compose_frame(stick, eye_images[k], rec["det"][k] if rec["seen"][k] else None))
+            write_video(tmp["reach.mp4"], frames_video, fps=1.0 / (dt * stride))
+        summary["wall_time_s"] = time.perf_counter() - t_start
+        tmp["summary.json"].write_text(json.dumps(summary, indent=2) + "\n")
     return summary
+
+
+def _write_trajectory_csv(path, rec, head_names, arm_names, head, q_arm, tcp, est, seen, gaze_px) -> None:
+    """One row per recorded step: time, phase, joints, hand closure, TCP, estimate, gaze errors."""
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t_s", "phase", *head_names, *arm_names, "hand_closure", "tcp_x_m", "tcp_y_m", "tcp_z_m",
+                    "estimate_x_m", "estimate_y_m", "estimate_z_m", "seen", "gaze_err_left_px",
+                    "gaze_err_right_px"])  # fmt: skip
+        for k in range(len(rec["t"])):
+            w.writerow([f"{rec['t'][k]:.4f}", rec["phase"][k], *[f"{v:.6f}" for v in head[k]],
+                        *[f"{v:.6f}" for v in q_arm[k]], f"{rec['closure'][k]:.4f}",
+                        *[f"{v:.5f}" for v in tcp[k]], *[f"{v:.5f}" for v in est[k]], int(seen[k]),
+                        *[f"{v:.3f}" for v in gaze_px[k]]])  # fmt: skip

@@ -78,7 +78,12 @@ def add_render_parser(subparsers) -> argparse.ArgumentParser:
         "to the end); e.g. hide_hand:15:25,hand=right",
     )
     p.add_argument("--video", action="store_true", help="write left.mp4/right.mp4 instead of PNGs")
-    p.add_argument("--force", action="store_true", help="write into an existing, non-empty folder")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the recording in an existing, non-empty folder (calib.yaml, left/ right/ "
+        "frames, mp4s, gt.npz, scene.json; other files in it are kept)",
+    )
     p.set_defaults(func=run_render)
     return p
 

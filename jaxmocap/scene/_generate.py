@@ -32,12 +32,9 @@ same images bit for bit on one machine, whatever the order in which frames are r
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import pathlib
-import shutil
-import tempfile
 import time
 from typing import NamedTuple
 
@@ -49,7 +46,7 @@ from jaxtyping import Float
 import kinematics as kin
 
 from .._fit import fit_upper_body
-from .._recording import GT_JOINT_NAMES, GroundTruth, RecordingWriter
+from .._recording import GT_JOINT_NAMES, GroundTruth, RecordingWriter, check_output_folder
 from ..cameras import StereoRig, armar_head_rig, baseline, stereo_rig_with_pose
 from ..io import (
     MarkerSet,
@@ -795,37 +792,16 @@ def render_recording(
 ) -> RenderSummary:
     """Render a scene into a recording folder (calib.yaml, left/ right/ or mp4, gt.npz, scene.json).
 
-    An existing non-empty folder is refused unless ``force`` (then files are written into it).
-    A new (or empty) output folder is written under a temporary hidden name next to it
-    (``.NAME.partial-XXXX``) and renamed to ``out`` only when every file is complete, so an
-    interrupted render never leaves a folder that looks like a finished recording (the
-    temporary folder is removed on an exception or Ctrl-C; a killed process leaves only it).
-    With ``force`` into a non-empty folder the files are written in place.
+    An existing non-empty folder is refused unless ``force``; then the recording in it is
+    replaced and the user's other files in it are kept (a file inside left/ or right/ that is not
+    a frame PNG stops the render before anything is written). The folder is written and published
+    by :class:`jaxmocap.RecordingWriter`: an interrupted render never leaves a folder that looks
+    like a finished (shorter) recording, nor half a replacement.
     """
     out = pathlib.Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
-        raise FileExistsError(
-            f"output folder exists and is not empty: {out} (use --force to write into it)"
-        )
-    if out.exists() and not out.is_dir():
-        raise FileExistsError(f"output path exists and is not a folder: {out}")
+    check_output_folder(out, force)  # before building the scene: refuse early, write nothing
     scene = make_scene(motion, config, num_frames=num_frames, fps=fps, marker_set=marker_set)
-    fresh = not out.exists() or not any(out.iterdir())
-    if fresh:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        target = pathlib.Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
-    else:
-        target = out
-    try:
-        spent = _write_scene(scene, target, video=video, force=force or fresh)
-        if fresh:
-            if out.exists():
-                out.rmdir()  # empty (checked above); a file that appeared since makes this fail
-            os.rename(target, out)
-    except BaseException:
-        if fresh and target.exists():
-            shutil.rmtree(target)  # our own temporary folder, never the user's
-        raise
+    spent = _write_scene(scene, out, video=video, force=force)
     return RenderSummary(out, scene.num_frames, scene.fps, spent, scene)
 
 
@@ -839,8 +815,5 @@ def _write_scene(scene: Scene, out: pathlib.Path, *, video: bool, force: bool) -
             spent += time.perf_counter() - t0
             writer.add(left, right)
         writer.set_ground_truth(scene.ground_truth())
-    meta = out / "scene.json"
-    tmp = out / ".scene.json.partial"
-    tmp.write_text(json.dumps(scene.metadata(), indent=2) + "\n")
-    os.replace(tmp, meta)
+        writer.set_metadata(scene.metadata())
     return spent
