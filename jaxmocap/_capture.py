@@ -137,6 +137,7 @@ def capture_step(model: CaptureModel, state: CaptureState, left: UInt8[Array, "H
         hands=binfo.position[1:],
         hands_measured=binfo.measured[1:],
         base_rotation=jnp.eye(3, dtype=jnp.float32),
+        head_measured=binfo.measured[0],
     )
     astate, ainfo = tracker_step(model.config, model.dims, model.rig, state.arms, obs, key=k2)
     out = CaptureFrame(
@@ -176,7 +177,8 @@ def capture_observations(model: CaptureModel, state: blob_tracking.BlobState, le
         feats = _features(model, l_img, r_img)
         bst, binfo = blob_tracking.step(model.blobs, bst, feats, key=jr.split(k)[0])
         obs = FrameObservation(gradients=feats.gradient, head=binfo.position[0], hands=binfo.position[1:],
-                               hands_measured=binfo.measured[1:], base_rotation=jnp.eye(3, dtype=jnp.float32))  # fmt: skip
+                               hands_measured=binfo.measured[1:], base_rotation=jnp.eye(3, dtype=jnp.float32),
+                               head_measured=binfo.measured[0])  # fmt: skip
         return bst, obs
 
     return jax.lax.scan(body, state, (lefts, rights, keys))[1]

@@ -62,6 +62,9 @@ class ArmObservation(NamedTuple):
     hand: Float[Array, "3"]
     hand_measured: Bool[Array, ""]
     base_rotation: Float[Array, "3 3"]
+    person_seen: Bool[Array, ""] | bool = True
+    """Whether the head or a hand was measured this frame; when not (the person left the view, a
+    black frame) the filter holds its state and estimate (see :func:`arm_step`)."""
 
 
 class ArmInfo(NamedTuple):
@@ -232,8 +235,18 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     estimate = _clamp(config, p, _mode_mean(config, dims, p, obs, particles, log_w))
     e_g_est, e_d_est = particle_errors(config, dims, rig, p, obs, estimate)  # for the next frame
     e_d_est = jnp.where(obs.hand_measured, e_d_est, state.e_d_prev)
-    shoulder, elbow, hand = arm_points(dims, p, obs, estimate)
     new_state = ArmState(particles, log_w, estimate, e_d_est, e_g_est)
+    # nobody in view: with neither the head (the model's root) nor a hand measured the edge cue
+    # alone fits the arm to the background's edges (measured: output jumps of up to 1.2 m a frame
+    # while the person was out of view), so the filter holds its particles and estimate until it
+    # sees them again, with the errors of a fresh start (init_arm_state): the widest noise when
+    # the person returns, in whatever posture (held at the old errors the right arm of the
+    # leave_view scene stayed 80-190 mm off for 15 frames after the return)
+    held = state._replace(e_d_prev=jnp.asarray(config.t_d**2, dtype), e_g_prev=jnp.asarray(1.0, dtype))
+    seen = jnp.asarray(obs.person_seen)
+    new_state = jax.tree.map(lambda new, old: jnp.where(seen, new, old), new_state, held)
+    estimate, e_g_est = new_state.estimate, new_state.e_g_prev
+    shoulder, elbow, hand = arm_points(dims, p, obs, estimate)
     info = ArmInfo(estimate, shoulder, elbow, hand, e_g_est,
                    jnp.where(obs.hand_measured, kin.safe_sqrt(e_d_est), 0.0),
                    1.0 / jnp.sum(w * w))  # fmt: skip

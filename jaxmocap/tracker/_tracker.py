@@ -29,6 +29,9 @@ class FrameObservation(NamedTuple):
     """Whether each hand was measured this frame (the distance cue is off otherwise)."""
     base_rotation: Float[Array, "3 3"]
     """Body orientation R_b (identity: frontal view)."""
+    head_measured: Bool[Array, ""]
+    """Whether the head was measured this frame. A frame with neither the head nor a hand
+    measured holds both arm filters (the person is out of view)."""
 
 
 class TrackerState(NamedTuple):
@@ -54,8 +57,10 @@ def tracker_step(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: Ster
     p = arm_params(dims, config)
     keys = jr.split(key, 2)
 
+    seen = obs.head_measured | jnp.any(obs.hands_measured)
+
     def one(pp: ArmParams, st: ArmState, hand, measured, k):
-        o = ArmObservation(obs.gradients, obs.head, hand, measured, obs.base_rotation)
+        o = ArmObservation(obs.gradients, obs.head, hand, measured, obs.base_rotation, seen)
         return arm_step(config, dims, rig, pp, st, o, key=k, params=params)
 
     arms, info = jax.vmap(one)(p, state.arms, obs.hands, obs.hands_measured, keys)

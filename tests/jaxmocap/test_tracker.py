@@ -131,6 +131,50 @@ def test_step_with_all_particles_at_truth_keeps_it():
     assert float(info.edge_error) < 0.4
 
 
+def test_filter_holds_while_nobody_is_seen():
+    """Neither head nor hand measured: state and estimate are kept bit for bit (the edges alone
+    would fit the background); seen again, the filter moves on."""
+    rig = armar_head_rig()
+    dims = kin.HumanBodyDimensions.from_height(1.75)
+    pose = _pose()
+    grads, pts = _model_gradients(rig, dims, pose)
+    cfg = TrackerConfig(num_particles=64)
+    p = jax.tree_util.tree_map(lambda x: x[0], arm_params(dims, cfg))
+    st = init_arm_state(cfg, p, key=jr.key(2))
+    step = jax.jit(lambda s, o, k: arm_step(cfg, dims, rig, p, s, o, key=k))
+    unseen = _arm_obs(jnp.zeros_like(grads), pts, 0, measured=False)._replace(person_seen=jnp.array(False))
+    st = st._replace(e_d_prev=jnp.asarray(1e-4), e_g_prev=jnp.asarray(0.3))
+    held, info = step(st, unseen, jr.key(3))
+    for a, b in zip(held[:3], st[:3]):  # particles, weights, estimate
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    np.testing.assert_array_equal(np.asarray(info.estimate), np.asarray(st.estimate))
+    # ... with a fresh start's errors, so that the noise is widest when the person returns
+    assert float(held.e_g_prev) == 1.0 and float(held.e_d_prev) == pytest.approx(cfg.t_d**2)
+    moved, _ = step(st, unseen._replace(person_seen=jnp.array(True)), jr.key(3))
+    assert not np.array_equal(np.asarray(moved.particles), np.asarray(st.particles))
+
+
+def test_both_arms_hold_only_when_neither_head_nor_hand_is_measured():
+    """A hand hidden (or passing the face, the head then unmeasured) keeps the filters running on
+    the edge cue; only a frame without the head and both hands holds them."""
+    from jaxmocap.tracker import init_tracker, tracker_step
+
+    rig = armar_head_rig()
+    dims = kin.HumanBodyDimensions.from_height(1.75)
+    grads, pts = _model_gradients(rig, dims, _pose())
+    cfg = TrackerConfig(num_particles=32)
+    st = init_tracker(cfg, dims, key=jr.key(4), dtype=jnp.float64)
+    step = jax.jit(lambda o: tracker_step(cfg, dims, rig, st, o, key=jr.key(5))[0])
+
+    def obs(head, hands):
+        return FrameObservation(grads, pts[0], pts[jnp.array([3, 6])], jnp.asarray(hands), jnp.eye(3), jnp.asarray(head))
+
+    same = lambda a: np.array_equal(np.asarray(a.arms.particles), np.asarray(st.arms.particles))  # noqa: E731
+    assert same(step(obs(False, [False, False])))
+    for head, hands in ((True, [False, False]), (False, [True, False]), (False, [False, True])):
+        assert not same(step(obs(head, hands))), (head, hands)
+
+
 def test_tracking_recovers_angles_on_ideal_edges():
     rig = armar_head_rig()
     dims = kin.HumanBodyDimensions.from_height(1.75)
@@ -145,7 +189,7 @@ def test_tracking_recovers_angles_on_ideal_edges():
     grads = jnp.stack([f[1] for f in frames])
     pts = jnp.stack([f[2] for f in frames])
     obs = FrameObservation(grads, pts[:, 0], pts[:, jnp.array([3, 6])], jnp.ones((12, 2), bool),
-                           jnp.broadcast_to(jnp.eye(3), (12, 3, 3)))  # fmt: skip
+                           jnp.broadcast_to(jnp.eye(3), (12, 3, 3)), jnp.ones(12, bool))  # fmt: skip
     cfg = TrackerConfig(num_particles=100)
     _, info = jax.jit(lambda o, k: track_arms(cfg, dims, rig, o, key=k))(obs, jr.key(0))
     elbow_err = np.linalg.norm(np.asarray(info.elbow) - np.asarray(pts[:, jnp.array([2, 5])]), axis=-1)

@@ -44,7 +44,8 @@ def problem():
     grads, pts = jnp.stack(grads).astype(jnp.float64), jnp.stack(pts).astype(jnp.float64)
     # the measured hands 15 mm off the truth, so the distance cue is active but not exact
     hands = pts[:, jnp.array([3, 6])] + jnp.array([0.012, -0.009, 0.0])
-    obs = FrameObservation(grads, pts[:, 0], hands, jnp.ones((T, 2), bool), jnp.broadcast_to(jnp.eye(3), (T, 3, 3)))
+    obs = FrameObservation(grads, pts[:, 0], hands, jnp.ones((T, 2), bool), jnp.broadcast_to(jnp.eye(3), (T, 3, 3)),
+                           jnp.ones(T, bool))  # fmt: skip
     return rig, dims, obs, pts[:, jnp.array([2, 5])]
 
 
