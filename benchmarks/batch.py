@@ -93,9 +93,13 @@ SHARDED_CHECK = textwrap.dedent("""
     sharded = track_many(model, lefts, rights, key=keys)  # default mesh: both host devices
     one = Mesh(np.array(jax.devices()[:1]), ("batch",))
     plain = track_many(model, lefts, rights, key=keys, mesh=one)
+    half = {num} // 2
+    parts = [track_many(model, lefts[s], rights[s], key=keys[s], mesh=one) for s in (slice(0, half), slice(half, None))]
     a, b = np.asarray(sharded.frames.hands), np.asarray(plain.frames.hands)
+    c = np.concatenate([np.asarray(p.frames.hands) for p in parts])
     print(json.dumps({{"devices": jax.device_count(), "shards": len(sharded.frames.hands.sharding.device_set),
-                      "max_abs_diff_m": float(np.max(np.abs(a - b)))}}))
+                      "max_abs_diff_m": float(np.max(np.abs(a - b))),
+                      "max_abs_diff_same_local_batch_m": float(np.max(np.abs(a - c)))}}))
 """)
 
 

@@ -17,6 +17,33 @@ import sys
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
 
 
+COMPILE_CACHE_ENV = "JAXMOCAP_COMPILE_CACHE"
+"""Environment variable: folder of the persistent compilation cache, or ``off``."""
+
+
+def enable_compile_cache() -> str | None:
+    """Keep compiled XLA programs on disk between runs (JAX's persistent compilation cache).
+
+    Compilation is most of a first run here (``demo --quick``: about 90 of 110 s on one core), and
+    the programs do not change between runs on the same data shapes. The cache goes to
+    ``$JAXMOCAP_COMPILE_CACHE`` or ``$XDG_CACHE_HOME/jaxmocap/xla`` (``~/.cache/...``);
+    ``JAXMOCAP_COMPILE_CACHE=off`` turns it off, and a cache folder the caller already configured
+    in JAX is left as it is. Returns the folder used (None: off).
+    """
+    import jax
+
+    where = os.environ.get(COMPILE_CACHE_ENV, "")
+    if where.lower() in ("off", "0", "no", "false"):
+        return None
+    if jax.config.jax_compilation_cache_dir:
+        return jax.config.jax_compilation_cache_dir
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    path = where or os.path.join(base, "jaxmocap", "xla")
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return path
+
+
 class UserError(Exception):
     """A problem with what the user gave us; printed as one line, exit status 2."""
 
@@ -46,6 +73,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="jaxmocap",
         description="Stereo markerless upper-body motion capture, Master Motor Map retargeting "
         "onto ARMAR-IIIb and DMP reaching, in JAX.",
+        epilog=f"Compiled programs are cached on disk, so a second run starts much faster: in "
+        f"${COMPILE_CACHE_ENV} if set (off: no cache), else ~/.cache/jaxmocap/xla.",
     )
     from . import __version__
 
@@ -64,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    enable_compile_cache()
     try:
         return int(args.func(args) or 0)
     except (UserError, FileNotFoundError, FileExistsError, ValueError) as e:
