@@ -184,8 +184,9 @@ def write_retarget_outputs(out: pathlib.Path, motion, result, robot, rate: float
     arms = list(result.arm_names)
     err_header = ["time_s"] + [f"{a}_tcp_err_m" for a in arms] + [f"{a}_joint_err_rad" for a in arms] + \
         [f"{a}_reachable" for a in arms]  # fmt: skip
-    np.savetxt(out / "errors.csv", np.column_stack([t, result.tcp_error, result.joint_error, result.reachable]),
-               delimiter=",", header=",".join(err_header), comments="", fmt="%.6g")  # fmt: skip
+    with atomic_path(out / "errors.csv") as tmp:
+        np.savetxt(tmp, np.column_stack([t, result.tcp_error, result.joint_error, result.reachable]),
+                   delimiter=",", header=",".join(err_header), comments="", fmt="%.6g")  # fmt: skip
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
     _plots.plot_retarget_errors(figs / "retarget_errors.png", result)

@@ -183,6 +183,7 @@ def arm_inverse_kinematics(
     alpha: ArrayLike,
     *,
     reach_fraction: float = REACH_FRACTION,
+    check: bool = True,
 ) -> Float[Array, " 4"]:
     """Algorithm 2, ComputeInverseKinematics(R_b, s, h, a, b, alpha) -> theta1..theta4.
 
@@ -192,6 +193,9 @@ def arm_inverse_kinematics(
         a: upper-arm length. b: forearm length (elbow to hand point), ``a, b > 0``.
         alpha: angle of the elbow on its circle (module docstring; bounds :func:`alpha_bounds`).
         reach_fraction: the 0.95 of step 2 (static).
+        check: raise at run time unless ``a, b > 0`` (``eqx.error_if``). Its host callback keeps
+            a compiled program out of JAX's persistent compilation cache, so hot loops whose
+            lengths are validated already (:class:`kinematics.HumanBodyDimensions`) pass False.
 
     Returns:
         ``(theta1, theta2, theta3, theta4)``: shoulder axis-angle (angle in [0, pi]) and elbow
@@ -204,7 +208,8 @@ def arm_inverse_kinematics(
     rb, s, h = jnp.asarray(R_b), jnp.asarray(s), jnp.asarray(h)
     a, b, alpha = jnp.asarray(a, rb.dtype), jnp.asarray(b, rb.dtype), jnp.asarray(alpha, rb.dtype)
     _check_inputs("arm_inverse_kinematics", R_b=rb, s=s, h=h, a=a, b=b, alpha=alpha)
-    a = eqx.error_if(a, (a <= 0) | (b <= 0), "arm_inverse_kinematics: a and b must be > 0")
+    if check:
+        a = eqx.error_if(a, (a <= 0) | (b <= 0), "arm_inverse_kinematics: a and b must be > 0")
     c = rb.T @ (h - s)  # step 1
     return _angles(_circle(c, a, b, reach_fraction), a, b, alpha)
 

@@ -136,6 +136,11 @@ class HumanBodyDimensions(eqx.Module):
             shape = jnp.shape(getattr(self, name))
             if shape[-1:] != (3,):
                 raise ValueError(f"HumanBodyDimensions.{name} must have shape (3,), got {shape}")
+        # Algorithm 2 needs a, b > 0 (checked here, once, for concrete values: the tracker's hot
+        # loop then runs it unchecked)
+        for name, value in (("upper_arm_length", self.a), ("forearm_length + hand_centre_offset", self.b)):
+            if not isinstance(value, jax.core.Tracer) and not bool(jnp.all(jnp.asarray(value) > 0)):
+                raise ValueError(f"HumanBodyDimensions.{name} must be > 0, got {value}")
 
     @property
     def a(self) -> Array:

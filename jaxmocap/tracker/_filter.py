@@ -145,7 +145,7 @@ def _ik_particles(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation
     s = _shoulder(p, obs, offset)
     theta = jax.vmap(
         lambda a: kin.arm_inverse_kinematics(obs.base_rotation, s, obs.hand, dims.a, dims.b, a,
-                                             reach_fraction=config.reach_fraction)  # fmt: skip
+                                             reach_fraction=config.reach_fraction, check=False)  # fmt: skip
     )(alpha)
     theta = theta + config.ik_noise * jr.normal(kn, theta.shape, theta.dtype)
     return jnp.concatenate([theta, jnp.broadcast_to(offset, (n, 3))], axis=-1)

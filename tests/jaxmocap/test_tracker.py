@@ -175,6 +175,21 @@ def test_both_arms_hold_only_when_neither_head_nor_hand_is_measured():
         assert not same(step(obs(head, hands))), (head, hands)
 
 
+def test_tracker_step_has_no_host_callback():
+    """A host callback (e.g. eqx.error_if) keeps the compiled capture chain out of JAX's
+    persistent compilation cache (the command's second run would compile it again)."""
+    from jaxmocap.tracker import init_tracker, tracker_step
+
+    rig = armar_head_rig()
+    dims = kin.HumanBodyDimensions.from_height(1.75)
+    grads, pts = _model_gradients(rig, dims, _pose())
+    cfg = TrackerConfig(num_particles=16)
+    st = init_tracker(cfg, dims, key=jr.key(0))
+    obs = FrameObservation(grads, pts[0], pts[jnp.array([3, 6])], jnp.array([True, True]), jnp.eye(3), jnp.array(True))
+    text = str(jax.make_jaxpr(lambda s, o: tracker_step(cfg, dims, rig, s, o, key=jr.key(1)))(st, obs))
+    assert "callback" not in text
+
+
 def test_tracking_recovers_angles_on_ideal_edges():
     rig = armar_head_rig()
     dims = kin.HumanBodyDimensions.from_height(1.75)

@@ -503,3 +503,14 @@ def test_non_positive_lengths_raise():
         jax.block_until_ready(ik(np.eye(3), np.zeros(3), np.ones(3), 0.3, 0.0, 0.0))
     with pytest.raises(Exception, match="elbow coincides with the shoulder"):
         jax.block_until_ready(from_elbow([(np.eye(3), np.zeros(3), np.zeros(3), np.ones(3))])[0])
+
+
+def test_body_dimensions_refuse_non_positive_arm_lengths():
+    """Algorithm 2 needs a, b > 0: checked once when the dimensions are built (the tracker then
+    runs it unchecked, without a host callback)."""
+    from kinematics import HumanBodyDimensions
+
+    with pytest.raises(ValueError, match="upper_arm_length"):
+        HumanBodyDimensions.from_height(1.75, upper_arm_length=0.0)
+    with pytest.raises(ValueError, match="forearm_length"):
+        HumanBodyDimensions.from_height(1.75, forearm_length=-0.5)
