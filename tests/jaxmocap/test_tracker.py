@@ -185,7 +185,8 @@ def test_tracker_step_has_no_host_callback():
     grads, pts = _model_gradients(rig, dims, _pose())
     cfg = TrackerConfig(num_particles=16)
     st = init_tracker(cfg, dims, key=jr.key(0))
-    obs = FrameObservation(grads, pts[0], pts[jnp.array([3, 6])], jnp.array([True, True]), jnp.eye(3), jnp.array(True))
+    obs = FrameObservation(grads, pts[0], pts[jnp.array([3, 6])], jnp.array([True, True]), jnp.eye(3),
+                           jnp.array(True))  # fmt: skip
     text = str(jax.make_jaxpr(lambda s, o: tracker_step(cfg, dims, rig, s, o, key=jr.key(1)))(st, obs))
     assert "callback" not in text
 
