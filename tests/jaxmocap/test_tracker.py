@@ -116,13 +116,18 @@ def test_systematic_resampling_statistics():
     np.testing.assert_allclose(counts / counts.sum(), [0.1, 0.2, 0.3, 0.4], atol=0.005)
 
 
-def test_step_with_all_particles_at_truth_keeps_it():
+def _left_arm_setup(cfg):
+    """(rig, dims, pose, gradient maps, model points, the left arm's params) of the test pose."""
     rig = armar_head_rig()
     dims = kin.HumanBodyDimensions.from_height(1.75)
     pose = _pose()
     grads, pts = _model_gradients(rig, dims, pose)
+    return rig, dims, pose, grads, pts, jax.tree_util.tree_map(lambda x: x[0], arm_params(dims, cfg))
+
+
+def test_step_with_all_particles_at_truth_keeps_it():
     cfg = TrackerConfig(num_particles=64)
-    p = jax.tree_util.tree_map(lambda x: x[0], arm_params(dims, cfg))
+    rig, dims, pose, grads, pts, p = _left_arm_setup(cfg)
     truth = jnp.concatenate([pose.left_arm, pose.left_shoulder_offset])
     st = ArmState(jnp.broadcast_to(truth, (64, 7)), jnp.zeros(64), truth, jnp.asarray(1e-4), jnp.asarray(0.2))
     new, info = jax.jit(lambda s, k: arm_step(cfg, dims, rig, p, s, _arm_obs(grads, pts, 0), key=k))(st, jr.key(1))
@@ -134,12 +139,8 @@ def test_step_with_all_particles_at_truth_keeps_it():
 def test_filter_holds_while_nobody_is_seen():
     """Neither head nor hand measured: state and estimate are kept bit for bit (the edges alone
     would fit the background); seen again, the filter moves on."""
-    rig = armar_head_rig()
-    dims = kin.HumanBodyDimensions.from_height(1.75)
-    pose = _pose()
-    grads, pts = _model_gradients(rig, dims, pose)
     cfg = TrackerConfig(num_particles=64)
-    p = jax.tree_util.tree_map(lambda x: x[0], arm_params(dims, cfg))
+    rig, dims, _, grads, pts, p = _left_arm_setup(cfg)
     st = init_arm_state(cfg, p, key=jr.key(2))
     step = jax.jit(lambda s, o, k: arm_step(cfg, dims, rig, p, s, o, key=k))
     unseen = _arm_obs(jnp.zeros_like(grads), pts, 0, measured=False)._replace(person_seen=jnp.array(False))
