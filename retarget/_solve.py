@@ -527,10 +527,16 @@ def reach_bound(kin: ArmKinematics) -> tuple[Array, Array]:
     return f[0, :3, 3], radius
 
 
-def beyond_reach(kin: ArmKinematics, target: Array, tol: float) -> Array:
-    """Whether ``target`` is provably more than ``tol`` away from every configuration (:func:`reach_bound`)."""
+def reach_gap(kin: ArmKinematics, target: Array) -> Array:
+    """How far ``target`` lies outside the ball of :func:`reach_bound` (m; negative inside): a
+    lower bound on its distance from every configuration's TCP."""
     centre, radius = reach_bound(kin)
-    return jnp.sqrt(jnp.sum((target - centre) ** 2)) > radius + tol
+    return jnp.sqrt(jnp.sum((target - centre) ** 2)) - radius
+
+
+def beyond_reach(kin: ArmKinematics, target: Array, tol: float) -> Array:
+    """Whether ``target`` is provably more than ``tol`` away from every configuration (:func:`reach_gap`)."""
+    return reach_gap(kin, target) > tol
 
 
 def _position_error(kin: ArmKinematics, target: Array, q0: Array, config: SolverConfig) -> Array:
@@ -559,8 +565,7 @@ def reach_distance(kin: ArmKinematics, target: Array, start: Array, config: Solv
     ``reach_tolerance``; for targets beyond :func:`reach_bound` (by more than the tolerance) the
     bound's gap is returned, a lower bound, without solving."""
     tol = config.reach_tolerance
-    centre, radius = reach_bound(kin)
-    gap = jnp.sqrt(jnp.sum((target - centre) ** 2)) - radius
+    gap = reach_gap(kin, target)
 
     def solve():
         d1 = _position_error(kin, target, start, config)
