@@ -138,6 +138,7 @@ def capture_step(model: CaptureModel, state: CaptureState, left: UInt8[Array, "H
         hands_measured=binfo.measured[1:],
         base_rotation=jnp.eye(3, dtype=jnp.float32),
         head_measured=binfo.measured[0],
+        hands_ray_only=binfo.ray_only[1:],
     )
     astate, ainfo = tracker_step(model.config, model.dims, model.rig, state.arms, obs, key=k2)
     out = CaptureFrame(
@@ -178,7 +179,7 @@ def capture_observations(model: CaptureModel, state: blob_tracking.BlobState, le
         bst, binfo = blob_tracking.step(model.blobs, bst, feats, key=jr.split(k)[0])
         obs = FrameObservation(gradients=feats.gradient, head=binfo.position[0], hands=binfo.position[1:],
                                hands_measured=binfo.measured[1:], base_rotation=jnp.eye(3, dtype=jnp.float32),
-                               head_measured=binfo.measured[0])  # fmt: skip
+                               head_measured=binfo.measured[0], hands_ray_only=binfo.ray_only[1:])  # fmt: skip
         return bst, obs
 
     return jax.lax.scan(body, state, (lefts, rights, keys))[1]

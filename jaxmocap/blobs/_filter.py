@@ -26,8 +26,10 @@ calibrated rig). Per frame, for every blob (vmapped) and particle (vmapped):
    (centre distance below ``overlap (r_b + r_j)``; for the head, distance to the segment from
    its centre down ``neck r_head``, the neck being skin too) cannot be located with skin colour:
    it is *ambiguous*, not measured, and keeps the filter's estimate (which stays on the merged
-   skin region and picks the hand up when it leaves it) for up to ``max_coast`` frames. The head
-   under a hand is still tracked but not reported as measured.
+   skin region and picks the hand up when it leaves it) for up to ``max_coast`` frames, moved
+   along its left-camera ray to the prediction's range (depth is unobservable there); it is
+   reported ``ray_only``: the arm tracker can use the ray. The head under a hand is still
+   tracked but not reported as measured.
 5. **Refinement**: (the skin masks may first be closed, ``closing``.) In each image the
    estimate's projection is moved by ``mean_shift_iterations`` mean-shift steps to the
    centroid of the skin pixels inside a disc of radius ``k_w r`` (for the head cut
@@ -77,7 +79,7 @@ from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 
 from .._materialize import materialize
 from .._resampling import systematic_resample
-from ..cameras import StereoRig, project, triangulate
+from ..cameras import StereoRig, camera_center, project, triangulate
 from ..images import ImageFeatures, dilate
 from ._boxes import box_count, cell_integral
 from ._detect import BlobCandidates, match_stereo, skin_peaks
@@ -419,6 +421,10 @@ class BlobInfo(NamedTuple):
     """Whether the position is a measurement (the distance cue uses only these)."""
     pixels: Float[Array, "3 2 2"]
     """Projection of ``position`` into the left and right image ``(u, v)``."""
+    ray_only: Bool[Array, " 3"]
+    """Whether only the viewing ray through ``pixels[:, 0]`` (left image) is known: a hand that
+    overlaps another blob in the images (in front of the face, hands crossing) is located in the
+    image by its filter but its depth is the prediction's. Never True where ``measured`` is."""
 
 
 # ----------------------------------------------------------------------------- likelihood
@@ -698,6 +704,17 @@ def _refine(params, skin, gray, X_est, b, all_pix, all_r, claimers):
     near = jnp.sum((X_ref - X_est) ** 2) < params.gate**2
     ok = enough & near & jnp.all(jnp.isfinite(X_ref))
     return jnp.where(ok, X_ref, X_est), ok, clips[0] | clips[1]
+
+
+def _depth_from_prediction(params, X, parts, X_pred):
+    """``X`` and its particle cloud moved along the left camera's rays to the range of
+    ``X_pred`` (the cloud keeps its spread in depth); their left-image projections are unchanged."""
+    c = camera_center(params.rig.left)
+    rng = jnp.sqrt(jnp.sum((X - c) ** 2))
+    shift = jnp.sqrt(jnp.sum((X_pred - c) ** 2)) - rng
+    r_parts = jnp.sqrt(jnp.sum((parts - c) ** 2, axis=-1, keepdims=True))
+    moved = c + (parts - c) * (1.0 + shift / jnp.maximum(r_parts, 1e-6))
+    return c + (X - c) * (1.0 + shift / jnp.maximum(rng, 1e-6)), moved
 
 
 def _projected_radius(params, X, R):
@@ -1031,11 +1048,17 @@ def step(
     # which stays on the merged skin region and picks the hand up when it leaves it. Otherwise
     # (hidden, out of view, lost): coast on the prediction with the unweighted, spreading cloud,
     # so that a hidden hand's filter is not pulled onto other skin.
-    position = jnp.where(measured[:, None], refined, jnp.where(ambiguous[:, None], est, predicted))
+    # An ambiguous hand's image position is the estimate's, but its depth is not observable (any
+    # depth whose projections both fall in the merged skin region fits; measured: drifts of
+    # 0.5 m within 10 frames): its depth along the left camera's ray is the prediction's.
+    amb_est, amb_parts = jax.vmap(lambda X, parts, Xp: _depth_from_prediction(params, X, parts, Xp))(
+        est, res_parts, predicted
+    )
+    position = jnp.where(measured[:, None], refined, jnp.where(ambiguous[:, None], amb_est, predicted))
     new_parts = jnp.where(
         measured[:, None, None],
         res_parts + (refined - est)[:, None, :],
-        jnp.where(ambiguous[:, None, None], res_parts, pred_parts),
+        jnp.where(ambiguous[:, None, None], amb_parts, pred_parts),
     )
     displacement = (position - state.position) / params.dt
     v_meas = (
@@ -1082,7 +1105,8 @@ def step(
     new_state = BlobState(particles=new_parts, position=position, velocity=velocity, lost=lost,
                           measured=measured, ambiguous=ambiguous & ~seeded)  # fmt: skip
     info = BlobInfo(position=position, confidence=jnp.where(frame_ok, confidence, 0.0),
-                    measured=reported & ~seeded, pixels=pix)  # fmt: skip
+                    measured=reported & ~seeded, pixels=pix,
+                    ray_only=ambiguous & active & frame_ok & ~seeded & ~measured)  # fmt: skip
     return new_state, info
 
 

@@ -16,6 +16,7 @@ NOISES = ("adaptive", "constant")
 SHOULDERS = ("adaptive", "static")
 IK_GATES = ("exact", "soft")
 RESAMPLINGS = ("systematic", "soft")
+AMBIGUOUS_HANDS = ("ray", "ignore")
 
 
 class TrackerConfig(eqx.Module):
@@ -82,6 +83,12 @@ class TrackerConfig(eqx.Module):
     elbow_min: float = eqx.field(static=True, default=-2.8)
     """Elbow angle limits (theta4 <= 0, fully folded is not human)."""
     elbow_max: float = eqx.field(static=True, default=0.0)
+    ambiguous_hand: str = eqx.field(static=True, default="ray")
+    """A hand the blob tracker locates in the image but not in depth (overlapping the face or the
+    other hand; ``FrameObservation.hands_ray_only``): 'ray' keeps the distance cue with the
+    distance from its viewing ray (the depth comes from the arm's edges and kinematics), 'ignore'
+    drops the cue as for an unmeasured hand. Measured on cross_arms (hand in front of the face):
+    see ``benchmarks/track.py``."""
 
     # Relaxations for gradient-based studies (jaxmocap.tracker.tracking_loss); the defaults are
     # the paper's exact algorithm.
@@ -121,6 +128,10 @@ class TrackerConfig(eqx.Module):
             raise ValueError(f"TrackerConfig.resampling must be one of {RESAMPLINGS}, got {self.resampling!r}")
         if not 0.0 < self.soft_resampling_mix <= 1.0:
             raise ValueError(f"TrackerConfig.soft_resampling_mix must be in (0, 1], got {self.soft_resampling_mix}")
+        if self.ambiguous_hand not in AMBIGUOUS_HANDS:
+            raise ValueError(
+                f"TrackerConfig.ambiguous_hand must be one of {AMBIGUOUS_HANDS}, got {self.ambiguous_hand!r}"
+            )
         if self.fusion_softness < 0:
             raise ValueError(f"TrackerConfig.fusion_softness must be >= 0, got {self.fusion_softness}")
 

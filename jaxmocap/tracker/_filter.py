@@ -65,6 +65,9 @@ class ArmObservation(NamedTuple):
     person_seen: Bool[Array, ""] | bool = True
     """Whether the head or a hand was measured this frame; when not (the person left the view, a
     black frame) the filter holds its state and estimate (see :func:`arm_step`)."""
+    hand_ray_only: Bool[Array, ""] | bool = False
+    """Whether only the hand's viewing ray from the left camera (through ``hand``) is known, not
+    its depth (a hand overlapping the face or the other hand in the images)."""
 
 
 class ArmInfo(NamedTuple):
@@ -113,8 +116,21 @@ def particle_errors(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, o
         ok = jnp.repeat(valid, config.contour_points)
         errs.append(edge_error(obs.gradients[k], cam, pts.reshape(-1, 3), ok))
     e_g = 0.5 * (errs[0] + errs[1])
-    e_d = jnp.sum((obs.hand - hand) ** 2)
+    d = obs.hand - hand
+    e_d = jnp.sum(d**2)
+    if config.ambiguous_hand == "ray":
+        # squared distance from the viewing ray: the part of d along the ray is not measured
+        ray = obs.hand - camera_center(rig.left)
+        along = jnp.dot(d, ray) ** 2 / jnp.maximum(jnp.sum(ray**2), 1e-12)
+        e_d = jnp.where(obs.hand_ray_only, jnp.maximum(e_d - along, 0.0), e_d)
     return e_g, e_d
+
+
+def _distance_cue_on(config: TrackerConfig, obs: ArmObservation) -> Array:
+    """Whether the distance cue is used: a measured hand, or (``ambiguous_hand='ray'``) a hand
+    whose viewing ray is known."""
+    on = jnp.asarray(obs.hand_measured)
+    return on | jnp.asarray(obs.hand_ray_only) if config.ambiguous_hand == "ray" else on
 
 
 def _noise_scale(config: TrackerConfig, e_g_prev: Array, run: int) -> Array:
@@ -200,6 +216,8 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     sigma = _sigma(config, dtype, params)
     evaluate = jax.vmap(lambda s: particle_errors(config, dims, rig, p, obs, s))
     keys = jr.split(key, config.num_runs)
+    # IK sampling needs the 3-D hand; the distance cue also works with its viewing ray alone
+    cue_on = _distance_cue_on(config, obs)
 
     def run(particles, log_w, k, scale, with_ik: bool):
         k_res, k_noise, k_ik = jr.split(k, 3)
@@ -217,7 +235,7 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
             parts = jnp.where(obs.hand_measured, parts.at[:n_ik].set(ik), parts)
         parts = _clamp(config, p, parts)
         e_g, e_d = evaluate(parts)
-        log_w, _, _ = fuse(e_g, e_d, state.e_d_prev, config, obs.hand_measured, params)
+        log_w, _, _ = fuse(e_g, e_d, state.e_d_prev, config, cue_on, params)
         return parts, log_w + carried
 
     level = _noise_scale(config, state.e_g_prev, 0) / config.anneal[0]
@@ -234,7 +252,7 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     w = jax.nn.softmax(log_w)
     estimate = _clamp(config, p, _mode_mean(config, dims, p, obs, particles, log_w))
     e_g_est, e_d_est = particle_errors(config, dims, rig, p, obs, estimate)  # for the next frame
-    e_d_est = jnp.where(obs.hand_measured, e_d_est, state.e_d_prev)
+    e_d_est = jnp.where(cue_on, e_d_est, state.e_d_prev)
     new_state = ArmState(particles, log_w, estimate, e_d_est, e_g_est)
     # nobody in view: with neither the head (the model's root) nor a hand measured the edge cue
     # alone fits the arm to the background's edges (measured: output jumps of up to 1.2 m a frame
@@ -248,7 +266,7 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     estimate, e_g_est = new_state.estimate, new_state.e_g_prev
     shoulder, elbow, hand = arm_points(dims, p, obs, estimate)
     info = ArmInfo(estimate, shoulder, elbow, hand, e_g_est,
-                   jnp.where(obs.hand_measured, kin.safe_sqrt(e_d_est), 0.0),
+                   jnp.where(cue_on, kin.safe_sqrt(e_d_est), 0.0),
                    1.0 / jnp.sum(w * w))  # fmt: skip
     return new_state, info
 

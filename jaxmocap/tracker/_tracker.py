@@ -32,6 +32,10 @@ class FrameObservation(NamedTuple):
     head_measured: Bool[Array, ""]
     """Whether the head was measured this frame. A frame with neither the head nor a hand
     measured holds both arm filters (the person is out of view)."""
+    hands_ray_only: Bool[Array, "2"] | None = None
+    """Per hand, whether only its viewing ray from the left camera is known (through ``hands``;
+    :attr:`jaxmocap.blobs.BlobInfo.ray_only`): the distance cue then measures the model hand's
+    distance from that ray (``TrackerConfig.ambiguous_hand``). None: no such hands."""
 
 
 class TrackerState(NamedTuple):
@@ -59,11 +63,13 @@ def tracker_step(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: Ster
 
     seen = obs.head_measured | jnp.any(obs.hands_measured)
 
-    def one(pp: ArmParams, st: ArmState, hand, measured, k):
-        o = ArmObservation(obs.gradients, obs.head, hand, measured, obs.base_rotation, seen)
+    ray_only = jnp.zeros((2,), bool) if obs.hands_ray_only is None else obs.hands_ray_only
+
+    def one(pp: ArmParams, st: ArmState, hand, measured, ray, k):
+        o = ArmObservation(obs.gradients, obs.head, hand, measured, obs.base_rotation, seen, ray)
         return arm_step(config, dims, rig, pp, st, o, key=k, params=params)
 
-    arms, info = jax.vmap(one)(p, state.arms, obs.hands, obs.hands_measured, keys)
+    arms, info = jax.vmap(one)(p, state.arms, obs.hands, obs.hands_measured, ray_only, keys)
     return TrackerState(arms), info
 
 

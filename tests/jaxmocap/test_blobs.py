@@ -288,6 +288,12 @@ def test_hand_in_front_of_the_face_is_not_a_wrong_measurement():
     # the head is tracked throughout but, while the hand covers it, not reported as measured
     assert np.all(meas[~over_face, 0]) and np.sum(~meas[over_face, 0]) >= 3
     assert err[meas[:, 0], 0].max() < 18.0 and err[:, 0].max() < 35.0
+    # over the face the hand is located along its left-camera ray (depth from the prediction)
+    ray = np.asarray(info.ray_only)
+    assert not np.any(ray & meas) and ray[over_face, 1].sum() >= 3
+    true_pix = np.asarray(jc.project(RIG.left, truth[:, 1]).pixels)
+    pix_err = np.linalg.norm(np.asarray(info.pixels)[:, 1, 0] - true_pix, axis=-1)
+    assert pix_err[ray[:, 1]].max() < 8.0 and err[ray[:, 1], 1].max() < 40.0, (pix_err, err[:, 1])
 
 
 def test_blank_frame_and_bad_input():

@@ -105,6 +105,37 @@ def test_edge_cue_extremes():
     assert float(e_g_off) > float(e_g) + 0.3 and float(e_d_off) > 0.01**2
 
 
+def test_ray_only_hand_measures_the_distance_from_its_viewing_ray():
+    """A hand known only by its left-camera ray: e_d is the squared distance of the model hand
+    from that ray (closed form), 0 anywhere along it; with 'ignore' the cue is off."""
+    rig, dims, pose, grads, pts, p = _left_arm_setup(CFG)
+    truth = jnp.concatenate([pose.left_arm, pose.left_shoulder_offset])
+    hand = np.asarray(pts[3])
+    c = np.asarray(camera_center(rig.left))
+    u = (hand - c) / np.linalg.norm(hand - c)
+    perp = np.cross(u, [0.0, 1.0, 0.0])
+    perp /= np.linalg.norm(perp)
+    for along, across in ((0.25, 0.0), (-0.1, 0.0), (0.3, 0.04), (0.0, 0.02)):
+        given = hand + along * u + across * perp  # the blob tracker's point on (or off) the ray
+        obs = ArmObservation(grads, pts[0], jnp.asarray(given), jnp.asarray(False), jnp.eye(3), True, True)
+        _, e_d = particle_errors(CFG, dims, rig, p, obs, truth)
+        d = hand - given
+        ray = given - c
+        ref = d @ d - (d @ ray) ** 2 / (ray @ ray)
+        np.testing.assert_allclose(float(e_d), ref, atol=1e-9)
+        assert (float(e_d) < 1e-8) == (across == 0.0)
+    # the filter uses the cue (its distance error carries to the next frame) only with 'ray'
+    obs = ArmObservation(grads, pts[0], jnp.asarray(hand + 0.2 * u), jnp.asarray(False), jnp.eye(3), True, True)
+    st = ArmState(jnp.broadcast_to(truth, (64, 7)), jnp.zeros(64), truth, jnp.asarray(1e-4), jnp.asarray(0.2))
+    for mode, on in (("ray", True), ("ignore", False)):
+        cfg = TrackerConfig(num_particles=64, ambiguous_hand=mode)
+        new, info = arm_step(cfg, dims, rig, p, st, obs, key=jr.key(0))
+        assert bool(new.e_d_prev != st.e_d_prev) == on  # Algorithm 1 step 4's divisor
+        assert float(jnp.linalg.norm(info.hand - pts[3])) < 0.03
+    with pytest.raises(ValueError, match="ambiguous_hand"):
+        TrackerConfig(ambiguous_hand="depth")
+
+
 def test_systematic_resampling_statistics():
     w = jnp.log(jnp.array([0.1, 0.2, 0.3, 0.4]))
     counts = np.zeros(4)
