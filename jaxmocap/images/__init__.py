@@ -24,6 +24,7 @@ from ._colour import (
 )
 from ._filters import (
     dilate as dilate,
+    gaussian_blur as gaussian_blur,
     gradient_magnitude as gradient_magnitude,
     integral_image as integral_image,
     sobel as sobel,

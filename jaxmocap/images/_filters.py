@@ -8,6 +8,7 @@ without repeating the edge pixel (``BORDER_REFLECT_101``, NumPy's ``"reflect"``)
 """
 
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 from jaxtyping import Array, ArrayLike, Bool, Float, Num, UInt8
 
@@ -105,6 +106,57 @@ def gradient_magnitude(gray: UInt8[ArrayLike, "H W"]) -> Float[Array, "H W"]:
     """``sqrt(gx^2 + gy^2)`` of :func:`sobel` (``cv2.magnitude`` of the two Sobel images)."""
     gx, gy = sobel(gray)
     return jnp.sqrt(gx * gx + gy * gy)
+
+
+def gaussian_kernel(sigma: float) -> "np.ndarray":
+    """The 1-D kernel of ``cv2.GaussianBlur(float32 image, (0, 0), sigma)``: ``2 round(4 sigma) + 1``
+    taps (OpenCV's size for float images, ``round(8 sigma + 1) | 1``), normalised to sum 1."""
+    size = int(np.floor(sigma * 8 + 1 + 0.5)) | 1
+    x = np.arange(size) - (size - 1) / 2
+    k = np.exp(-(x**2) / (2 * sigma**2))
+    return k / k.sum()
+
+
+GAUSSIAN_LEVELS = 1 << 14
+"""Fixed-point steps per unit of :func:`gaussian_blur` (its input is in [0, 1])."""
+_WEIGHT_LEVELS = 1 << 14
+
+
+def gaussian_blur(image: Float[ArrayLike, "H W"], sigma: float) -> Float[Array, "H W"]:
+    """Gaussian smoothing of an image in [0, 1] as ``cv2.GaussianBlur(image, (0, 0), sigma)``
+    for a float32 image: separable, ``BORDER_REFLECT_101``, to within ``1 / GAUSSIAN_LEVELS``.
+
+    Computed in fixed point (values and weights in ``1 / 2^14``, int32): integer sums
+    are exact in any order, so the result is the same bits single, vmapped, scanned or fused
+    differently (in float32 one FMA more or less changed the last bit).
+
+    Args:
+        image: single-channel image with values in [0, 1] (clipped), larger than the kernel's
+            half-width in both axes.
+        sigma: standard deviation in pixels (static, > 0).
+
+    Returns:
+        The smoothed image (float32, in [0, 1]).
+    """
+    x = jnp.asarray(image, jnp.float32)
+    _check_2d(x, "image")
+    if not (isinstance(sigma, (int, float)) and not isinstance(sigma, bool) and sigma > 0):
+        raise ValueError(f"sigma must be a positive number (pixels); got {sigma!r}")
+    k = gaussian_kernel(float(sigma))
+    r = len(k) // 2
+    if min(x.shape) <= r:
+        raise ValueError(f"image {x.shape} is too small for a Gaussian of sigma {sigma} ({len(k)} taps)")
+    w = np.round(k * _WEIGHT_LEVELS).astype(np.int64)
+    total = int(w.sum())
+    q = jnp.round(jnp.clip(x, 0.0, 1.0) * GAUSSIAN_LEVELS).astype(jnp.int32)
+    for axis in (0, 1):
+        n = q.shape[axis]
+        pad = [(0, 0), (0, 0)]
+        pad[axis] = (r, r)
+        p = jnp.pad(q, pad, mode="reflect")  # NumPy's "reflect" is BORDER_REFLECT_101
+        acc = sum(int(wi) * lax.slice_in_dim(p, i, i + n, axis=axis) for i, wi in enumerate(w) if wi)
+        q = (acc + total // 2) // total  # acc <= 2^14 * 2^14: no overflow
+    return q.astype(jnp.float32) * (1.0 / GAUSSIAN_LEVELS)
 
 
 def integral_image(

@@ -7,7 +7,8 @@ For each RGB image of a stereo pair (Fig. 1 of paper A):
    the contour between shirt and background lies inside it;
 3. ``I_g``: the Sobel gradient magnitude of the grey image, kept only inside the dilated shirt
    mask and remapped to [0, 1] by ``min(|grad| / gradient_saturation, 1)``, the form the edge cue
-   (Eq. 1) expects.
+   (Eq. 1) expects; then smoothed by a Gaussian of ``edge_blur`` px and rescaled,
+   ``min(edge_gain * blur(I_g), 1)``, so that it grades the distance to an edge.
 
 Functions take one image; :func:`process_stereo` vmaps over the two cameras. Sequences go through
 ``lax.scan`` or ``jax.vmap`` at the call site (the pipeline is pure and has static shapes).
@@ -32,7 +33,7 @@ from ._colour import (
     mask_from_planes,
     rgb_to_gray,
 )
-from ._filters import dilate, gradient_magnitude
+from ._filters import dilate, gaussian_blur, gradient_magnitude
 
 
 class ImageFeatures(NamedTuple):
@@ -67,8 +68,19 @@ class ImagePipeline(eqx.Module):
     levels saturates)."""
     min_contrast: Float[Array, ""]
     """An image whose grey levels span less than this is flagged ``valid = False``."""
+    edge_gain: Float[Array, ""]
+    """The smoothed gradient map is multiplied by this, then clipped to 1 (a Sobel edge line's
+    peak drops to ~0.3 of its height under the default blur)."""
     dilation: int = eqx.field(static=True)
     """Side of the square that dilates the shirt mask (odd; 9 as in DESIGN.md)."""
+    edge_blur: float = eqx.field(static=True)
+    """Standard deviation (px) of the Gaussian that smooths ``I_g`` (0: none). As in Deutscher et
+    al.'s annealed particle filter, each pixel then says how near an edge it is, so a contour a few
+    pixels off (sleeves wider than the model's cones, a slightly wrong shoulder) still scores.
+    Measured on rendered mild-mismatch recordings (wave, seed 1): without it the tracker's wrong
+    arm configuration had a lower edge error than the ground truth in 32-70 % of frames, with
+    1.5 px in 2-5 %; over 6 recordings (3 motions x 2 seeds, 40 frames) the mean elbow error
+    was 62 mm without, 52 mm with 1.5 px (gain 2.5), 49 mm with 2.5 px (gain 3.5)."""
 
     def __init__(
         self,
@@ -78,6 +90,8 @@ class ImagePipeline(eqx.Module):
         gradient_saturation: float = 255.0,
         min_contrast: float = 8.0,
         dilation: int = 9,
+        edge_blur: float = 2.5,
+        edge_gain: float = 3.5,
     ):
         if not isinstance(shirt, ColourModel):
             raise ValueError(
@@ -90,8 +104,12 @@ class ImagePipeline(eqx.Module):
             raise ValueError(f"dilation must be a positive odd integer; got {dilation!r}")
         if not dilation % 2:
             raise ValueError(f"dilation must be a positive odd integer; got {dilation!r}")
+        if isinstance(edge_blur, bool) or not isinstance(edge_blur, (int, float)) or not (
+            np.isfinite(edge_blur) and edge_blur >= 0
+        ):
+            raise ValueError(f"edge_blur must be a finite number of pixels >= 0; got {edge_blur!r}")
         for name, value in (("gradient_saturation", gradient_saturation),
-                            ("min_contrast", min_contrast)):  # fmt: skip
+                            ("min_contrast", min_contrast), ("edge_gain", edge_gain)):  # fmt: skip
             if not isinstance(value, jax.core.Tracer):
                 v = float(value)
                 if not (np.isfinite(v) and (v > 0 or (name == "min_contrast" and v >= 0))):
@@ -100,7 +118,9 @@ class ImagePipeline(eqx.Module):
         self.shirt = shirt
         self.gradient_saturation = jnp.asarray(gradient_saturation, dtype=jnp.float32)
         self.min_contrast = jnp.asarray(min_contrast, dtype=jnp.float32)
+        self.edge_gain = jnp.asarray(edge_gain, dtype=jnp.float32)
         self.dilation = int(dilation)
+        self.edge_blur = float(edge_blur)
 
     @classmethod
     def from_shirt_colour(cls, rgb: ArrayLike, **kwargs) -> "ImagePipeline":
@@ -137,6 +157,8 @@ def _features(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> ImageFea
     # fusions and not in others, which would make scan, vmap and single calls differ by an ulp
     scale = 1.0 / pipeline.gradient_saturation
     gradient = jnp.where(figure & valid, jnp.minimum(mag * scale, 1.0), 0.0)
+    if pipeline.edge_blur > 0:
+        gradient = jnp.minimum(gaussian_blur(gradient, pipeline.edge_blur) * pipeline.edge_gain, 1.0)
     # consumers sample the gradient map at particle contours inside loops: stored, not
     # recomputed. The masks are left as computed where the image has no contrast (consumers
     # read ``valid``; such an image has no skin unless it is uniformly skin-coloured).

@@ -69,7 +69,9 @@ def cv_pipeline(img: np.ndarray, pipe: ji.ImagePipeline):
     figure = cv2.dilate(shirt.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
     gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
     mag = cv2.magnitude(cv2.Sobel(gray, cv2.CV_32F, 1, 0), cv2.Sobel(gray, cv2.CV_32F, 0, 1))
-    grad = np.where(figure, np.minimum(mag / float(pipe.gradient_saturation), 1.0), 0.0)
+    grad = np.where(figure, np.minimum(mag / float(pipe.gradient_saturation), 1.0), 0.0).astype(np.float32)
+    if pipe.edge_blur > 0:
+        grad = np.minimum(cv2.GaussianBlur(grad, (0, 0), pipe.edge_blur) * float(pipe.edge_gain), 1.0)
     return skin, shirt, grad.astype(np.float32)
 
 
@@ -240,6 +242,20 @@ def test_sobel_and_magnitude_match_opencv():
     np.testing.assert_array_equal(ji.sobel(board)[0], cv2.Sobel(board, cv2.CV_32F, 1, 0))
 
 
+def test_gaussian_blur_matches_opencv():
+    rng = np.random.default_rng(1)
+    img = rng.random((37, 52)).astype(np.float32)
+    for sigma in (0.8, 1.5, 2.5):
+        ours = np.asarray(jax.jit(ji.gaussian_blur, static_argnums=1)(img, sigma))
+        np.testing.assert_allclose(ours, cv2.GaussianBlur(img, (0, 0), sigma), atol=1.5e-4)  # fixed point
+    with pytest.raises(ValueError, match="sigma"):
+        ji.gaussian_blur(img, 0.0)
+    with pytest.raises(ValueError, match="too small"):
+        ji.gaussian_blur(img[:5], 2.5)
+    with pytest.raises(ValueError, match="edge_blur"):
+        ji.ImagePipeline(ji.colour_model_from_rgb(SHIRT_RGB), edge_blur=-1.0)
+
+
 def test_integral_image_matches_opencv():
     rng = np.random.default_rng(0)
     m = rng.random((61, 83)) > 0.6
@@ -254,7 +270,7 @@ def _compare(img, pipe):
     skin, shirt, grad = cv_pipeline(img, pipe)
     assert np.mean(np.asarray(feats.skin) == skin) >= 0.995
     assert np.mean(np.asarray(feats.shirt) == shirt) >= 0.995
-    np.testing.assert_allclose(np.asarray(feats.gradient), grad, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(feats.gradient), grad, atol=6e-4)  # blur in fixed point, x gain
     assert feats.gradient.dtype == jnp.float32 and bool(feats.valid)
     # the grey image the blob tracker matches is cvtColor's, exactly
     np.testing.assert_array_equal(np.asarray(feats.gray), cv2.cvtColor(img, cv2.COLOR_RGB2GRAY))
@@ -271,7 +287,10 @@ def test_pipeline_matches_opencv_on_synthetic_images():
         img = cluttered_image(seed)
         shirt = cv_in_model(cv2.cvtColor(img, cv2.COLOR_RGB2HSV), pipe.shirt).astype(np.uint8)
         figure = cv2.dilate(shirt, np.ones((9, 9), np.uint8)) > 0
-        assert np.all(g[~figure] == 0.0) and g[figure].max() > 0.5
+        assert g[figure].max() > 0.5
+        # the smoothing spreads them by at most the Gaussian's half-width
+        near = cv2.dilate(figure.astype(np.uint8), np.ones((2 * 10 + 1,) * 2, np.uint8)) > 0
+        assert np.all(g[~near] == 0.0)
 
 
 def test_pipeline_matches_opencv_on_rendered_frames(rendered_frames):
