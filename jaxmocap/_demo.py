@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pathlib
+import threading
 import time
 
 import numpy as np
@@ -106,14 +107,41 @@ def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
     }
 
 
-def _retarget_stage(out: pathlib.Path, res) -> dict:
+class _RetargetWarmup(threading.Thread):
+    """Loads ARMAR-IIIb and compiles the retargeting of a motion like the tracked one (the
+    recording's ground truth: the same frames, names and shapes, so the same compiled program)
+    while the main thread tracks: XLA compiles without the GIL, so on two cores the
+    retargeting's compilation (~20 s here) overlaps the tracker's instead of following it.
+    Only a cache warm-up: if anything fails here, the retarget stage does the work itself and
+    reports the error there (``error`` keeps what happened)."""
+
+    def __init__(self, gt, fps: float):
+        super().__init__(name="jaxmocap-retarget-warmup", daemon=True)
+        self.gt, self.fps = gt, fps
+        self.robot = None
+        self.error: Exception | None = None
+
+    def run(self) -> None:
+        try:
+            import retarget
+
+            robot = retarget.robot_model("armar3b")
+            like = retarget.tracker_to_mmm(self.gt.arm_angles, self.fps, points=self.gt.joints_left_cam,
+                                           name="demo_wave")  # fmt: skip
+            retarget.to_robot(like, robot)
+            self.robot = robot
+        except Exception as e:  # noqa: BLE001 - a warm-up; the real stage raises
+            self.error = e
+
+
+def _retarget_stage(out: pathlib.Path, res, robot=None) -> dict:
     """The tracked arms -> MMM (hands as TCP targets) -> ARMAR-IIIb, with figures and video."""
     import retarget
 
     from ._retarget_command import write_retarget_outputs
 
     motion = retarget.tracker_to_mmm(res.arm_angles, res.fps, points=res.joints, name="demo_wave")
-    robot = retarget.robot_model("armar3b")
+    robot = retarget.robot_model("armar3b") if robot is None else robot
     result = retarget.to_robot(motion, robot)
     stage = out / "robot"
     stage.mkdir(exist_ok=True)
@@ -141,6 +169,8 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
     timings["render_s"] = time.perf_counter() - t0
     rec = open_recording(out / "recording")
     gt = rec.ground_truth
+    warmup = _RetargetWarmup(gt, rec.fps)
+    warmup.start()
 
     # 2. markerless capture of both arms
     import jax.random as jr
@@ -178,7 +208,9 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
 
     # 4. through the MMM onto ARMAR-IIIb (paper B)
     t0 = time.perf_counter()
-    summary["retarget"] = _retarget_stage(out, res)
+    warmup.join()
+    timings["retarget_warmup_wait_s"] = time.perf_counter() - t0
+    summary["retarget"] = _retarget_stage(out, res, warmup.robot)
     timings["retarget_s"] = time.perf_counter() - t0
 
     # 5. a reaching DMP learned from the tracked right hand, sent to a new goal

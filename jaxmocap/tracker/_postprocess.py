@@ -37,6 +37,7 @@ def _closest_twist(r: Array, r_prev: Array) -> Array:
     return r @ kin.elementary_rotation(1, delta)
 
 
+@jax.jit  # called eagerly, the scan would be traced and compiled anew on every call (0.4 s)
 def smooth_arm_trajectory(
     angles: Float[Array, "T 4"], *, straight_elbow: float = 0.15
 ) -> Float[Array, "T 4"]:
