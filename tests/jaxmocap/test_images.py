@@ -270,7 +270,13 @@ def _compare(img, pipe):
     skin, shirt, grad = cv_pipeline(img, pipe)
     assert np.mean(np.asarray(feats.skin) == skin) >= 0.995
     assert np.mean(np.asarray(feats.shirt) == shirt) >= 0.995
-    np.testing.assert_allclose(np.asarray(feats.gradient), grad, atol=6e-4)  # blur in fixed point, x gain
+    # the blur is in fixed point (1 / 2^14 per value and weight, times the gain)
+    np.testing.assert_allclose(np.asarray(feats.gradient), grad, atol=6e-4)
+    # without the blur the gradient map is OpenCV's Sobel to float rounding
+    sharp = ji.ImagePipeline(pipe.shirt, pipe.skin, gradient_saturation=float(pipe.gradient_saturation),
+                             min_contrast=float(pipe.min_contrast), dilation=pipe.dilation, edge_blur=0.0)
+    _, _, grad_sharp = cv_pipeline(img, sharp)
+    np.testing.assert_allclose(np.asarray(jax.jit(ji.process_image)(sharp, img).gradient), grad_sharp, atol=1e-6)
     assert feats.gradient.dtype == jnp.float32 and bool(feats.valid)
     # the grey image the blob tracker matches is cvtColor's, exactly
     np.testing.assert_array_equal(np.asarray(feats.gray), cv2.cvtColor(img, cv2.COLOR_RGB2GRAY))
