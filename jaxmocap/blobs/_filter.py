@@ -1106,7 +1106,7 @@ def step(
                           measured=measured, ambiguous=ambiguous & ~seeded)  # fmt: skip
     info = BlobInfo(position=position, confidence=jnp.where(frame_ok, confidence, 0.0),
                     measured=reported & ~seeded, pixels=pix,
-                    ray_only=ambiguous & active & frame_ok & ~seeded & ~measured)  # fmt: skip
+                    ray_only=ambiguous & active & frame_ok & ~seeded)  # fmt: skip
     return new_state, info
 
 

@@ -79,7 +79,8 @@ class ArmInfo(NamedTuple):
     hand: Float[Array, "3"]
     edge_error: Float[Array, ""]
     distance_error: Float[Array, ""]
-    """|p_h - f_d(s)| of the estimate in metres (NaN-free; 0 when the hand is not measured)."""
+    """|p_h - f_d(s)| of the estimate in metres (NaN-free; for a ray-only hand the distance from
+    its viewing ray; 0 when the distance cue is off)."""
     ess: Float[Array, ""]
     """Effective sample size of the last run's weights."""
 
