@@ -8,6 +8,7 @@ through it chunk by chunk and returns NumPy arrays, post-processed for continuit
 from __future__ import annotations
 
 import os
+import time
 from typing import NamedTuple
 
 import equinox as eqx
@@ -222,6 +223,27 @@ def _model_for_recording(rec: Recording, shirt_rgb, config, skin_rgb=None) -> Ca
             "(e.g. --shirt-rgb R,G,B) or a CaptureModel"
         )
     return CaptureModel.create(rec.rig, shirt_rgb=shirt_rgb, skin_rgb=skin_rgb, config=config)
+
+
+def chunk_frames_per_s(recording: str | os.PathLike | Recording, model: CaptureModel | None = None, *,
+                       key: PRNGKeyArray | None = None, chunk: int = 32, shirt_rgb=None,
+                       config: TrackerConfig | None = None, skin_rgb=None) -> float:  # fmt: skip
+    """Frames per second of the whole chain after compilation: :func:`track`'s compiled chunk of
+    ``chunk`` frames run on the recording's first frames (padded as in :func:`track`), once to
+    compile it (nothing to do right after a :func:`track` with the same settings), then timed."""
+    rec = recording if isinstance(recording, Recording) else open_recording(recording)
+    model = model or _model_for_recording(rec, shirt_rgb, config, skin_rgb)
+    key = jr.key(0) if key is None else key
+    _, lefts, rights = next(iter(rec.iter_chunks(chunk, 0, min(chunk, rec.num_frames))))
+    if lefts.shape[0] < chunk:
+        lefts = np.concatenate([lefts, np.repeat(lefts[-1:], chunk - lefts.shape[0], 0)])
+        rights = np.concatenate([rights, np.repeat(rights[-1:], chunk - rights.shape[0], 0)])
+    lefts, rights = jnp.asarray(lefts), jnp.asarray(rights)
+    state = _capture_init_jit(model, lefts[0], rights[0], key=jr.fold_in(key, 2**31 - 1))
+    jax.block_until_ready(_capture_sequence_jit(model, state, lefts, rights, key=key))
+    t0 = time.perf_counter()
+    jax.block_until_ready(_capture_sequence_jit(model, state, lefts, rights, key=jr.fold_in(key, 1)))
+    return chunk / (time.perf_counter() - t0)
 
 
 def track(recording: str | os.PathLike | Recording, model: CaptureModel | None = None, *,

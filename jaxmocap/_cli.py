@@ -11,10 +11,12 @@ import argparse
 import os
 import sys
 
+from ._xla_flags import set_default_xla_flags
 
-# Measured on these CPUs (DESIGN.md): XLA's Eigen thread pool makes small fused kernels 3-12x
-# slower. Set before JAX is imported; a user's own XLA_FLAGS win.
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+
+# XLA:CPU options measured for these programs (jaxmocap/_xla_flags.py), set before JAX's backend
+# starts; a user's own XLA_FLAGS win
+set_default_xla_flags()
 
 
 COMPILE_CACHE_ENV = "JAXMOCAP_COMPILE_CACHE"

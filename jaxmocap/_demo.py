@@ -61,6 +61,9 @@ def _tracking_errors(res, gt) -> dict:
     }
 
 
+RETARGET_RATE = 100.0
+"""Control rate (Hz) of the demo's robot trajectory."""
+
 SETTLE_TAU = 3.0
 """Length of the demo's DMP rollouts in units of tau (the demonstration's duration)."""
 
@@ -128,7 +131,9 @@ class _RetargetWarmup(threading.Thread):
             robot = retarget.robot_model("armar3b")
             like = retarget.tracker_to_mmm(self.gt.arm_angles, self.fps, points=self.gt.joints_left_cam,
                                            name="demo_wave")  # fmt: skip
-            retarget.to_robot(like, robot)
+            from ._retarget_command import warm_retarget_outputs
+
+            warm_retarget_outputs(retarget.to_robot(like, robot), robot, RETARGET_RATE)
             self.robot = robot
         except Exception as e:  # noqa: BLE001 - a warm-up; the real stage raises
             self.error = e
@@ -145,14 +150,14 @@ def _retarget_stage(out: pathlib.Path, res, robot=None) -> dict:
     result = retarget.to_robot(motion, robot)
     stage = out / "robot"
     stage.mkdir(exist_ok=True)
-    summary = write_retarget_outputs(stage, motion, result, robot, rate=100.0)
+    summary = write_retarget_outputs(stage, motion, result, robot, rate=RETARGET_RATE)
     write_json(stage / "summary.json", summary)
     return summary
 
 
 def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) -> int:
     from . import _plots
-    from ._capture import track
+    from ._capture import chunk_frames_per_s, track
     from ._recording import open_recording
     from .scene import SceneConfig, render_recording
 
@@ -183,18 +188,16 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
     summary["tracking"] = {k: v for k, v in errors.items() if not k.endswith("per_frame")}
     summary["tracking"]["frames"] = int(rec.num_frames)
     summary["tracking"]["frames_per_s_incl_compile"] = rec.num_frames / timings["track_s"]
-    # the run rate without compilation: the same compiled chunks once more
-    t0 = time.perf_counter()
-    track(rec, key=jr.key(seed + 1))
-    summary["tracking"]["frames_per_s"] = rec.num_frames / (time.perf_counter() - t0)
+    # the run rate without compilation: the compiled chunk once more
+    summary["tracking"]["frames_per_s"] = chunk_frames_per_s(rec, key=jr.key(seed + 1))
 
     # 3. figures and videos
+    t0 = time.perf_counter()
     figs = out / "figures"
     figs.mkdir(exist_ok=True)
-    overlays = []
-    for k, (left, _) in enumerate(rec.iter_frames()):
-        overlays.append(_plots.overlay_frame(left, rec.rig.left, res.joints[k], res.joints[k][[0, 3, 6]],
-                                             np.r_[True, res.hands_measured[k]], gt.joints_left_cam[k]))  # fmt: skip
+    measured_ok = np.concatenate([np.ones((rec.num_frames, 1), bool), res.hands_measured], axis=1)
+    overlays = _plots.overlay_frames((left for left, _ in rec.iter_frames()), rec.rig.left, res.joints,
+                                     res.joints[:, [0, 3, 6]], measured_ok, gt.joints_left_cam)  # fmt: skip
     _plots.write_overlay_video(figs / "overlay_left.mp4", overlays, rec.fps)
     step = max(1, len(overlays) // 12) if quick else 60 if len(overlays) >= 240 else max(1, len(overlays) // 12)
     pick = list(range(0, len(overlays), step))
@@ -205,6 +208,7 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
         {"left arm": (res.distance_error[:, 0] * 1000, res.edge_error[:, 0]),
          "right arm": (res.distance_error[:, 1] * 1000, res.edge_error[:, 1])},
         title="distance and edge error of the estimate per frame")  # fmt: skip
+    timings["figures_s"] = time.perf_counter() - t0
 
     # 4. through the MMM onto ARMAR-IIIb (paper B)
     t0 = time.perf_counter()

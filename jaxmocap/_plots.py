@@ -24,13 +24,15 @@ def _mpl():
 _ARM_COLOURS = ((255, 255, 255), (255, 255, 255))
 
 
-def overlay_frame(image: np.ndarray, camera, joints: np.ndarray, measured: np.ndarray | None = None,
-                  measured_ok: np.ndarray | None = None, truth: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
-    """Draw the estimated model (white lines, black joint dots) onto an RGB image; red dots mark
-    the measured head/hands (as in Fig. 12), green crosses the ground truth when given."""
+def _pixels(camera, points) -> np.ndarray:
+    """Rounded integer pixels of world points (one projection call for the whole array)."""
+    uv = np.asarray(project(camera, np.asarray(points, np.float64)).pixels)
+    return np.round(uv).astype(int)
+
+
+def _draw_overlay(image: np.ndarray, pts: np.ndarray, measured: np.ndarray | None, measured_ok: np.ndarray | None,
+                  truth: np.ndarray | None) -> np.ndarray:  # fmt: skip
     img = np.ascontiguousarray(image.copy())
-    uv = np.asarray(project(camera, np.asarray(joints, np.float64)).pixels)
-    pts = np.round(uv).astype(int)
     for chain in ((1, 2, 3), (4, 5, 6)):
         for a, b in zip(chain[:-1], chain[1:]):
             cv2.line(img, tuple(pts[a]), tuple(pts[b]), (255, 255, 255), 3, cv2.LINE_AA)
@@ -38,16 +40,35 @@ def overlay_frame(image: np.ndarray, camera, joints: np.ndarray, measured: np.nd
     for p in pts:
         cv2.circle(img, tuple(p), 5, (0, 0, 0), -1, cv2.LINE_AA)
     if truth is not None:
-        tv = np.round(np.asarray(project(camera, np.asarray(truth, np.float64)).pixels)).astype(int)
-        for p in tv:
+        for p in truth:
             cv2.drawMarker(img, tuple(p), (0, 220, 0), cv2.MARKER_CROSS, 10, 2)
     if measured is not None:
-        mv = np.round(np.asarray(project(camera, np.asarray(measured, np.float64)).pixels)).astype(int)
-        ok = np.ones(len(mv), bool) if measured_ok is None else np.asarray(measured_ok)
-        for p, good in zip(mv, ok):
+        ok = np.ones(len(measured), bool) if measured_ok is None else np.asarray(measured_ok)
+        for p, good in zip(measured, ok):
             if good:
                 cv2.circle(img, tuple(p), 4, (255, 0, 0), -1, cv2.LINE_AA)
     return img
+
+
+def overlay_frame(image: np.ndarray, camera, joints: np.ndarray, measured: np.ndarray | None = None,
+                  measured_ok: np.ndarray | None = None, truth: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    """Draw the estimated model (white lines, black joint dots) onto an RGB image; red dots mark
+    the measured head/hands (as in Fig. 12), green crosses the ground truth when given."""
+    return _draw_overlay(image, _pixels(camera, joints), None if measured is None else _pixels(camera, measured),
+                         measured_ok, None if truth is None else _pixels(camera, truth))  # fmt: skip
+
+
+def overlay_frames(images, camera, joints: np.ndarray, measured: np.ndarray | None = None,
+                   measured_ok: np.ndarray | None = None, truth: np.ndarray | None = None) -> list[np.ndarray]:  # fmt: skip
+    """:func:`overlay_frame` for a sequence (``joints`` ``(T, 7, 3)``, ``measured`` ``(T, m, 3)``,
+    ``measured_ok`` ``(T, m)``, ``truth`` ``(T, 7, 3)``); the points of all frames are projected
+    in one call (per frame, the projection's dispatch cost more than the drawing)."""
+    pts = _pixels(camera, joints)
+    meas = None if measured is None else _pixels(camera, measured)
+    tru = None if truth is None else _pixels(camera, truth)
+    return [_draw_overlay(img, pts[k], None if meas is None else meas[k],
+                          None if measured_ok is None else measured_ok[k], None if tru is None else tru[k])
+            for k, img in enumerate(images)]  # fmt: skip
 
 
 def write_overlay_video(path: str | os.PathLike, frames, fps: float) -> pathlib.Path:

@@ -154,6 +154,35 @@ def load_robot(robot: str, joint_map: str | None):
     return retarget.robot_model(joint_map, kinematics.tree_from_urdf(path))
 
 
+def _control_trajectory(result, tree, rate: float) -> tuple[np.ndarray, np.ndarray]:
+    """The robot trajectory resampled to the control ``rate`` within the joint limits."""
+    import retarget
+
+    t = np.asarray(result.timestamps, np.float64)
+    if len(t) < 2:
+        return t, np.asarray(result.q)
+    traj = retarget.interpolate_trajectory(t, result.q, rate, np.asarray(tree.velocity_limits),
+                                           lower=np.asarray(tree.lower), upper=np.asarray(tree.upper))  # fmt: skip
+    return np.asarray(traj.times), np.asarray(traj.q)
+
+
+def _video_samples(result) -> tuple[np.ndarray, float, np.ndarray]:
+    """Postures, frame rate and TCP targets of the robot video: at most ~30 frames per second."""
+    t = np.asarray(result.timestamps, np.float64)
+    fps = 1.0 / float(np.median(np.diff(t))) if len(t) >= 2 else 30.0
+    step = max(1, int(round(fps / 30.0)))
+    return np.asarray(result.q)[::step], fps / step, np.asarray(result.targets)[::step]
+
+
+def warm_retarget_outputs(result, robot, rate: float) -> None:
+    """Run the JAX parts of :func:`write_retarget_outputs` (the control-rate resampling, the video's
+    forward kinematics) and write nothing: compiles them, e.g. in a thread while other work runs."""
+    import kinematics as kin
+
+    _control_trajectory(result, robot.tree, rate)
+    np.asarray(kin.forward_kinematics(robot.tree, np.asarray(_video_samples(result)[0], np.float64)))
+
+
 def write_retarget_outputs(out: pathlib.Path, motion, result, robot, rate: float, *, video: bool = True) -> dict:
     """Write the MMM motion, the robot trajectory (frames and at ``rate``), errors and figures."""
     import retarget
@@ -165,13 +194,7 @@ def write_retarget_outputs(out: pathlib.Path, motion, result, robot, rate: float
     names = list(result.joint_names)
     t = np.asarray(result.timestamps, np.float64)
     tree = robot.tree
-    lower, upper = np.asarray(tree.lower), np.asarray(tree.upper)
-    if len(t) >= 2:
-        traj = retarget.interpolate_trajectory(t, result.q, rate, np.asarray(tree.velocity_limits),
-                                               lower=lower, upper=upper)  # fmt: skip
-        t_ctrl, q_ctrl = np.asarray(traj.times), np.asarray(traj.q)
-    else:
-        t_ctrl, q_ctrl = t, np.asarray(result.q)
+    t_ctrl, q_ctrl = _control_trajectory(result, tree, rate)
     from ._atomic import atomic_path
 
     with atomic_path(out / "robot_trajectory.npz") as tmp:
@@ -195,10 +218,8 @@ def write_retarget_outputs(out: pathlib.Path, motion, result, robot, rate: float
     _plots.plot_retarget_joints(figs / "retarget_joints.png", result, robot.arms[arm].joint_index,
                                 title=f"{arms[arm]} arm: human (MMM, mapped) and robot")  # fmt: skip
     if video:
-        fps = 1.0 / float(np.median(np.diff(t))) if len(t) >= 2 else 30.0
-        step = max(1, int(round(fps / 30.0)))  # at most ~30 video frames per second of motion
-        write_robot_video(figs / "robot.mp4", tree, np.asarray(result.q)[::step], fps / step,
-                          points=np.asarray(result.targets)[::step])  # fmt: skip
+        qs, fps, points = _video_samples(result)
+        write_robot_video(figs / "robot.mp4", tree, qs, fps, points=points)
     reach = np.asarray(result.reachable)
     tcp_mm = 1000 * np.asarray(result.tcp_error)
     jdeg = np.degrees(np.asarray(result.joint_error))

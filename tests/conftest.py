@@ -4,12 +4,16 @@ import os
 import pathlib
 import tempfile
 
-# as the jaxmocap command and the benchmarks do (README, performance notes): XLA's Eigen thread
-# pool makes the small kernels of these tests several times slower on 2-core machines
-os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false")
+import jax
+import pytest
 
-import jax  # noqa: E402
-import pytest  # noqa: E402
+# as the jaxmocap command does (jaxmocap/_xla_flags.py): no Eigen thread pool (the small kernels of
+# these tests are several times slower with it on 2-core machines), XLA:CPU's faster-compiling
+# emitters (the suite is compile-bound); read when JAX's backend starts, after this
+from jaxmocap._xla_flags import set_default_xla_flags
+
+
+set_default_xla_flags()
 
 
 jax.config.update("jax_enable_x64", True)
