@@ -115,8 +115,8 @@ def run_retarget_command(args) -> int:
     if out.resolve() == src or src.parent == out.resolve() and src.name in _OUTPUT_NAMES:
         raise ValueError(f"--out {out} would overwrite the input {args.motion}")
     robot = load_robot(args.robot, args.joint_map)
-    print(f"jaxmocap retarget: mapping {len(motion.timestamps)} frames onto {args.robot} ({args.method}; the "
-          "first call compiles the solver, typically 30-60 s) ...", flush=True)  # fmt: skip
+    print(f"jaxmocap retarget: mapping {len(motion.timestamps)} frames onto {args.robot} ({args.method}; a "
+          "first run compiles the solver, about 20 s here, later runs reuse it) ...", flush=True)  # fmt: skip
     result = retarget.to_robot(motion, robot, method=args.method)
     _prepare(out, args.force)
     summary = write_retarget_outputs(out, motion, result, robot, args.rate, video=not args.no_video)
