@@ -7,7 +7,11 @@ The peer is the same chain one sequence at a time (batch 1). In a subprocess sta
 ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` the same batch is run sharded over two
 host devices and unsharded, and ``sharded_equals_unsharded`` says whether the outputs agree
 (max absolute difference of the hand positions within 1e-5 m); four sequences, two per device.
-The "unsharded" run here is a one-device mesh in the same two-device process.
+The "unsharded" run here is a one-device mesh in the same two-device process. That subprocess
+uses the XLA options of the ``jaxmocap`` command and the tests (:mod:`jaxmocap._xla_flags`). The
+two programs are compiled apart and may round differently in the last bit; the check reports the
+largest difference in the first frame (rounding) and, per sequence, the first frame where the
+difference exceeds 1e-5 m (a particle filter can turn rounding into another, equally valid draw).
 
 ``XLA_FLAGS=--xla_cpu_multi_thread_eigen=false`` is set before JAX starts (DESIGN.md: faster here).
 
@@ -34,6 +38,7 @@ import numpy as np  # noqa: E402
 
 from jaxmocap import CaptureModel  # noqa: E402
 from jaxmocap._batch import track_many  # noqa: E402
+from jaxmocap._xla_flags import cpu_flags  # noqa: E402
 from jaxmocap.cameras import armar_head_rig  # noqa: E402
 from jaxmocap.scene import SceneConfig, make_scene  # noqa: E402
 from jaxmocap.tracker import TrackerConfig  # noqa: E402
@@ -97,15 +102,19 @@ SHARDED_CHECK = textwrap.dedent("""
     parts = [track_many(model, lefts[s], rights[s], key=keys[s], mesh=one) for s in (slice(0, half), slice(half, None))]
     a, b = np.asarray(sharded.frames.hands), np.asarray(plain.frames.hands)
     c = np.concatenate([np.asarray(p.frames.hands) for p in parts])
+    per_frame = np.abs(a - b).reshape(a.shape[0], a.shape[1], -1).max(-1)  # (B, T)
+    over = per_frame > 1e-5
     print(json.dumps({{"devices": jax.device_count(), "shards": len(sharded.frames.hands.sharding.device_set),
                       "max_abs_diff_m": float(np.max(np.abs(a - b))),
+                      "max_abs_diff_first_frame_m": float(per_frame[:, 0].max()),
+                      "first_frame_over_1e-5_m": [int(np.argmax(o)) if o.any() else None for o in over],
                       "max_abs_diff_same_local_batch_m": float(np.max(np.abs(a - c)))}}))
 """)
 
 
 def sharded_check(frames, width, height, particles, runs, num=4):
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2 --xla_cpu_multi_thread_eigen=false",
-               JAX_PLATFORMS="cpu")  # fmt: skip
+    # the XLA options of the jaxmocap command and the tests (jaxmocap/_xla_flags.py), two host devices
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count=2 {cpu_flags()}", JAX_PLATFORMS="cpu")
     code = SHARDED_CHECK.format(root=ROOT, num=num, frames=frames, width=width, height=height, particles=particles,
                                 runs=runs)  # fmt: skip
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, cwd=ROOT)

@@ -24,6 +24,7 @@ import pytest
 
 from jaxmocap import CaptureModel
 from jaxmocap._batch import retarget_many, track_many
+from jaxmocap._xla_flags import cpu_flags
 from jaxmocap.cameras import armar_head_rig
 from jaxmocap.scene import SceneConfig, make_scene
 from jaxmocap.tracker import TrackerConfig
@@ -78,8 +79,9 @@ SUBPROCESS = textwrap.dedent("""
 @pytest.fixture(scope="module")
 def tracked(tmp_path_factory):
     out_path = str(tmp_path_factory.mktemp("batch") / "sharded.npz")
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2 --xla_cpu_multi_thread_eigen=false",
-               JAX_PLATFORMS="cpu")  # fmt: skip
+    # two host devices, with the XLA options this process runs with (tests/conftest.py)
+    flags = os.environ.get("XLA_FLAGS", cpu_flags())
+    env = dict(os.environ, XLA_FLAGS=f"{flags} --xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     code = SUBPROCESS.format(root=str(ROOT), out_path=out_path)
     proc = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, cwd=str(ROOT))  # fmt: skip
