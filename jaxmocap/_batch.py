@@ -306,7 +306,9 @@ def track_many(
         batch_size: sequences vectorised together on a device (``jax.lax.map(batch_size=...)``:
             ``vmap`` over chunks of that many, a loop over the chunks). Default None: one
             sequence at a time, the same unbatched program for every sequence, so results are
-            bit for bit independent of the batch, the padding and the sharding. Larger chunks
+            bit for bit independent of the batch, the padding and the sharding (measured with
+            the XLA options of :mod:`jaxmocap._xla_flags`; with XLA:CPU's default emitters,
+            last-bit differences between the sharded and one-device programs remain). Larger chunks
             pay off on accelerators; on CPUs they did not here (``benchmarks/batch.py``), and
             the particle filters amplify the float rounding differences vectorisation brings
             (different but equally valid tracks).

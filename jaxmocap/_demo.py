@@ -214,6 +214,8 @@ def run_demo(out: str, quick: bool = False, force: bool = False, seed: int = 0) 
     t0 = time.perf_counter()
     warmup.join()
     timings["retarget_warmup_wait_s"] = time.perf_counter() - t0
+    if warmup.error is not None:  # only slower: the stage below compiles what the warm-up did not
+        summary["retarget_warmup_error"] = f"{type(warmup.error).__name__}: {warmup.error}"
     summary["retarget"] = _retarget_stage(out, res, warmup.robot)
     timings["retarget_s"] = time.perf_counter() - t0
 

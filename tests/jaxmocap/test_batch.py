@@ -131,9 +131,12 @@ def test_sharded_over_two_devices_equals_unsharded(tracked):
     assert info == {"devices": 2, "shards": 2}
     out = _np(tracked["out"])
     np.testing.assert_array_equal(sh["valid"], out.valid)
+    # bit for bit with the suite's XLA options (jaxmocap/_xla_flags.py); with XLA:CPU's default
+    # emitters the two programs may differ in the last bit
+    atol = 0.0 if "--xla_cpu_use_fusion_emitters=false" in os.environ.get("XLA_FLAGS", "") else 1e-5
     for name in ("hands", "elbows", "head"):
-        np.testing.assert_allclose(sh[name], getattr(out.frames, name), rtol=0, atol=1e-5, err_msg=name)
-    np.testing.assert_allclose(sh["state_particles"], out.state.blobs.particles, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(sh[name], getattr(out.frames, name), rtol=0, atol=atol, err_msg=name)
+    np.testing.assert_allclose(sh["state_particles"], out.state.blobs.particles, rtol=0, atol=atol)
 
 
 def test_bad_batches_are_refused_with_clear_errors():

@@ -20,6 +20,7 @@ def test_demo_quick_writes_everything(tmp_path, capsys):
     for key in HEADLINE:
         assert key in summary and np.isfinite(summary[key]), key
     frames = summary["frames"]
+    assert "retarget_warmup_error" not in summary  # the thread that compiles the retargeting ran through
     # the tracked trajectories agree with the summary's error (recomputed from the files)
     tracked = np.load(out / "tracked.npz")
     gt = np.load(out / "recording" / "gt.npz")
