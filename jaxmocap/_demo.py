@@ -68,14 +68,26 @@ SETTLE_TAU = 3.0
 """Length of the demo's DMP rollouts in units of tau (the demonstration's duration)."""
 
 
+def reach_segment(path: np.ndarray, min_frames: int = 10) -> int:
+    """Frames of the reach in a hand path ``(T, 3)``: from the first frame to the one farthest
+    from it (at least ``min_frames``, at most all). A clip that returns near its start (a wave) is
+    a poor demonstration for goal scaling: its small start-goal displacement scales the whole
+    excursion (measured: the 150-frame demo's new-goal rollout swung 3 m out)."""
+    far = int(np.argmax(np.linalg.norm(path - path[0], axis=-1)))
+    return int(min(max(far + 1, min_frames), len(path)))
+
+
 def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
-    """Learn a DMP from the tracked right-hand path and reach a goal 10 cm further out."""
+    """Learn a DMP from the reach of the tracked right-hand path and send it to a goal 10 cm
+    further out."""
     import dmp
 
     from . import _plots
 
-    hand = res.joints[:, 6].astype(np.float64)
-    t = np.arange(len(hand)) / res.fps
+    whole = res.joints[:, 6].astype(np.float64)
+    t_whole = np.arange(len(whole)) / res.fps
+    hand = whole[: reach_segment(whole)]
+    t = t_whole[: len(hand)]
     model = dmp.learn_dmp(t, hand, num_basis=min(30, len(hand) // 2))
     # the DMP's phase is 0.01 at t = tau (the demonstration's duration). A tracked clip seldom
     # ends at rest (the wave is cut mid-motion), so the transformation system still carries the
@@ -91,7 +103,7 @@ def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
     plt = _plots._mpl()
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.4))
     for k, name in enumerate("xyz"):
-        axes[k].plot(t, hand[:, k], "k:", label="tracked hand")
+        axes[k].plot(t_whole, whole[:, k], "k:", label="tracked hand")
         axes[k].plot(np.asarray(demo.t), y_demo[:, k], "-", label="DMP, demonstrated goal")
         axes[k].plot(np.asarray(reach.t), y_new[:, k], "--", label="DMP, new goal")
         axes[k].set_title(f"right hand {name} (left camera frame)")
@@ -106,6 +118,7 @@ def _dmp_stage(out: pathlib.Path, figs: pathlib.Path, res) -> dict:
         "new_goal_err_mm": float(np.linalg.norm(y_new[-1] - goal) * 1000),
         "new_goal_err_mm_at_tau": float(np.linalg.norm(y_new[len(hand) - 1] - goal) * 1000),
         "rollout_tau": SETTLE_TAU,
+        "demonstration_frames": len(hand),
         "variant": model.variant,
     }
 

@@ -27,9 +27,13 @@ def test_demo_quick_writes_everything(tmp_path, capsys):
     elbow = np.linalg.norm(tracked["joints_left_cam"][:, [2, 5]] - gt["joints_left_cam"][:, [2, 5]], axis=-1)
     np.testing.assert_allclose(1000 * elbow.mean(), summary["elbow_err_mm_mean"], rtol=1e-5)
     # the DMP reach settles on its new goal; recomputed from the written rollout, whose goal is the
-    # tracked right hand's last position moved by (+0.10, -0.05, 0) m
+    # end of the demonstrated reach (the tracked right hand's farthest point from its start) moved
+    # by (+0.10, -0.05, 0) m
     reach = np.loadtxt(out / "dmp_reach.csv", delimiter=",", skiprows=1)
-    goal = tracked["joints_left_cam"][-1, 6] + np.array([0.10, -0.05, 0.0])
+    hand = tracked["joints_left_cam"][:, 6]
+    far = int(np.argmax(np.linalg.norm(hand - hand[0], axis=-1)))
+    assert summary["dmp"]["demonstration_frames"] == max(far + 1, 10)
+    goal = hand[summary["dmp"]["demonstration_frames"] - 1] + np.array([0.10, -0.05, 0.0])
     err_mm = 1000 * np.linalg.norm(reach[-1, 1:] - goal)
     assert err_mm < 1.0 and abs(err_mm - summary["dmp_goal_err_mm"]) < 0.01
     csv = np.loadtxt(out / "tracked.csv", delimiter=",", skiprows=1)
