@@ -101,6 +101,8 @@ def run_retarget_command(args) -> int:
 
     if not args.rate > 0:
         raise ValueError(f"--rate must be positive, got {args.rate}")
+    if not pathlib.Path(args.motion).exists():  # before the progress line, which would say otherwise
+        raise FileNotFoundError(f"motion file not found: {args.motion}")
     print(f"jaxmocap retarget: converting {args.motion} into the MMM ...", flush=True)
     motion = motion_to_mmm(args.motion, mmm_map=args.mmm_map, static=args.static)
     if args.frames is not None:

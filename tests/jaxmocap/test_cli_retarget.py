@@ -37,7 +37,8 @@ def test_retarget_mmm_file(shared_data, tmp_path):
 
 def test_retarget_bad_input(tmp_path, capsys):
     assert main(["retarget", str(tmp_path / "none.xml"), "--out", str(tmp_path / "o")]) == 2
-    assert "motion file not found" in capsys.readouterr().err
+    printed = capsys.readouterr()
+    assert "motion file not found" in printed.err and printed.out == ""  # no "converting ..." first
     odd = tmp_path / "motion.txt"
     odd.write_text("hello")
     assert main(["retarget", str(odd), "--out", str(tmp_path / "o")]) == 2
