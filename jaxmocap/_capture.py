@@ -225,6 +225,12 @@ def _model_for_recording(rec: Recording, shirt_rgb, config, skin_rgb=None) -> Ca
     return CaptureModel.create(rec.rig, shirt_rgb=shirt_rgb, skin_rgb=skin_rgb, config=config)
 
 
+def _pad_chunk(frames: np.ndarray, chunk: int) -> np.ndarray:
+    """Frames padded with the last one to ``chunk`` (so that one compiled chunk serves all)."""
+    m = frames.shape[0]
+    return frames if m >= chunk else np.concatenate([frames, np.repeat(frames[-1:], chunk - m, 0)])
+
+
 def chunk_frames_per_s(recording: str | os.PathLike | Recording, model: CaptureModel | None = None, *,
                        key: PRNGKeyArray | None = None, chunk: int = 32, shirt_rgb=None,
                        config: TrackerConfig | None = None, skin_rgb=None) -> float:  # fmt: skip
@@ -235,10 +241,7 @@ def chunk_frames_per_s(recording: str | os.PathLike | Recording, model: CaptureM
     model = model or _model_for_recording(rec, shirt_rgb, config, skin_rgb)
     key = jr.key(0) if key is None else key
     _, lefts, rights = next(iter(rec.iter_chunks(chunk, 0, min(chunk, rec.num_frames))))
-    if lefts.shape[0] < chunk:
-        lefts = np.concatenate([lefts, np.repeat(lefts[-1:], chunk - lefts.shape[0], 0)])
-        rights = np.concatenate([rights, np.repeat(rights[-1:], chunk - rights.shape[0], 0)])
-    lefts, rights = jnp.asarray(lefts), jnp.asarray(rights)
+    lefts, rights = (jnp.asarray(_pad_chunk(x, chunk)) for x in (lefts, rights))
     state = _capture_init_jit(model, lefts[0], rights[0], key=jr.fold_in(key, 2**31 - 1))
     jax.block_until_ready(_capture_sequence_jit(model, state, lefts, rights, key=key))
     t0 = time.perf_counter()
@@ -277,9 +280,7 @@ def track(recording: str | os.PathLike | Recording, model: CaptureModel | None =
         bar = tqdm(total=n, unit="frame", desc="tracking")
     for first, lefts, rights in rec.iter_chunks(chunk, 0, n):
         m = lefts.shape[0]
-        if m < chunk:  # pad with the last frame so the compiled chunk is reused
-            lefts = np.concatenate([lefts, np.repeat(lefts[-1:], chunk - m, 0)])
-            rights = np.concatenate([rights, np.repeat(rights[-1:], chunk - m, 0)])
+        lefts, rights = _pad_chunk(lefts, chunk), _pad_chunk(rights, chunk)
         if state is None:
             state = _capture_init_jit(model, jnp.asarray(lefts[0]), jnp.asarray(rights[0]), key=jr.fold_in(key, 2**31 - 1))
         new_state, out = _capture_sequence_jit(model, state, jnp.asarray(lefts), jnp.asarray(rights),

@@ -27,15 +27,20 @@ MMM_MAP_FOR_MARKER_SET = {
 }
 
 
+def _motion_file(path: str | pathlib.Path) -> pathlib.Path:
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"motion file not found: {path}")
+    return path
+
+
 def motion_to_mmm(path: str | pathlib.Path, *, mmm_map: str | None = None, static: str | None = None):
     """Read a motion file of any supported capture system and convert it into an MMM motion."""
     import retarget
 
     from . import io
 
-    path = pathlib.Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"motion file not found: {path}")
+    path = _motion_file(path)
     suffix = path.suffix.lower()
     if suffix == ".xml":
         return retarget.read_mmm(path)
@@ -101,8 +106,7 @@ def run_retarget_command(args) -> int:
 
     if not args.rate > 0:
         raise ValueError(f"--rate must be positive, got {args.rate}")
-    if not pathlib.Path(args.motion).exists():  # before the progress line, which would say otherwise
-        raise FileNotFoundError(f"motion file not found: {args.motion}")
+    _motion_file(args.motion)  # before the progress line, which would say otherwise
     print(f"jaxmocap retarget: converting {args.motion} into the MMM ...", flush=True)
     motion = motion_to_mmm(args.motion, mmm_map=args.mmm_map, static=args.static)
     if args.frames is not None:

@@ -414,12 +414,12 @@ def _normalized_to_pixels(camera: Camera, xy: Array) -> Array:
 
 
 def _pixels_to_normalized(camera: Camera, uv: Array) -> Array:
-    f = jnp.broadcast_to(camera.intrinsics[:2], uv.shape)
-    c = jnp.broadcast_to(camera.intrinsics[2:], uv.shape)
     # times the reciprocal, not a division: XLA rewrites a division by a broadcast value into this
     # product in some programs and not in others (measured: the sharded and the one-device batch
     # programs then differed in the last bit here, which the particle filters amplify to mm)
-    return (uv - c) * (1.0 / f)
+    inv_f = jnp.broadcast_to(1.0 / camera.intrinsics[:2], uv.shape)
+    c = jnp.broadcast_to(camera.intrinsics[2:], uv.shape)
+    return (uv - c) * inv_f
 
 
 def project(camera: Camera, points: Float[ArrayLike, "*batch 3"]) -> Projection:
