@@ -3,7 +3,8 @@
 Recordings: built-in motions rendered with ``--mismatch mild`` and a cluttered room at 30 Hz (one
 with fast motion, one with a hand passing the face), the same subsampled to 15 Hz, and a static
 pose. Every metric is reported as mean and std over seeds. Ablations switch one technique of paper
-A off at a time (product fusion, constant noise, static shoulder, no IK sampling).
+A off at a time (product fusion, constant noise, static shoulder, no IK sampling); ``paper_exact``
+runs ``TrackerConfig.paper()``, the algorithm as printed where the defaults depart from it.
 
 Timing: block_until_ready on every call, compile time reported apart from run time.
 ``fps_batch``: all full-configuration recordings of the run through ``jaxmocap.track_many`` in
@@ -50,6 +51,7 @@ ABLATIONS = {
     "constant_noise": {"noise": "constant"},
     "static_shoulder": {"shoulder": "static"},
     "no_ik_sampling": {"ik_sampling": False},
+    "paper_exact": "paper",  # TrackerConfig.paper(): the algorithm as printed
 }
 
 
@@ -179,7 +181,8 @@ def main(argv=None):
             rec, lefts, rights, colours = _render(tmp, motion, frames, seed)
             gt = rec.ground_truth.joints_left_cam
             for name, change in ABLATIONS.items():
-                model = CaptureModel.create(rec.rig, **colours, config=TrackerConfig(**change))
+                config = TrackerConfig.paper() if change == "paper" else TrackerConfig(**change)
+                model = CaptureModel.create(rec.rig, **colours, config=config)
                 out, cs, rs = _run(model, lefts, rights, jr.key(seed))
                 m, el = _metrics(out, gt)
                 for k, key in (("elbow", "elbow_err_mm_mean"), ("hand", "hand_err_mm_mean"),

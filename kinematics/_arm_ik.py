@@ -214,10 +214,11 @@ def arm_inverse_kinematics(
     return _angles(_circle(c, a, b, reach_fraction), a, b, alpha)
 
 
-def _from_elbow(rb: Array, s: Array, e: Array, h: Array) -> tuple[Array, _Circle, Array, Array]:
+def _from_elbow(rb: Array, s: Array, e: Array, h: Array, check: bool = True) -> tuple[Array, _Circle, Array, Array]:
     """alpha (the angle about c from n0 to the elbow's offset from the axis), circle, a, b."""
     a, b = safe_norm(e - s), safe_norm(h - e)
-    a = eqx.error_if(a, (a <= 0) | (b <= 0), "the elbow coincides with the shoulder or the hand")
+    if check:
+        a = eqx.error_if(a, (a <= 0) | (b <= 0), "the elbow coincides with the shoulder or the hand")
     circle = _circle(rb.T @ (h - s), a, b, None)
     ev = rb.T @ (e - s)
     n_target = ev - jnp.dot(ev, circle.direction) * circle.direction
@@ -229,17 +230,20 @@ def arm_alpha_from_elbow(
     s: Float[ArrayLike, " 3"],
     elbow: Float[ArrayLike, " 3"],
     h: Float[ArrayLike, " 3"],
+    *,
+    check: bool = True,
 ) -> Array:
     """The alpha of Algorithm 2 at which the elbow circle passes through ``elbow``.
 
     The lengths are those of the given points, ``a = |elbow - s|``, ``b = |h - elbow|``; alpha is
     the signed angle about c from n0 (steps 7-10) to the component of ``R_b^T (elbow - s)``
     orthogonal to c. For a straight arm (elbow on the shoulder-hand line) any alpha fits and 0 is
-    returned.
+    returned. ``check``: raise at run time for a zero length (``eqx.error_if``; a host
+    callback, see :func:`arm_inverse_kinematics`).
     """
     rb, s, e, h = (jnp.asarray(x) for x in (R_b, s, elbow, h))
     _check_inputs("arm_alpha_from_elbow", R_b=rb, s=s, elbow=e, h=h)
-    return _from_elbow(rb, s, e, h)[0]
+    return _from_elbow(rb, s, e, h, check)[0]
 
 
 def arm_inverse_kinematics_from_elbow(

@@ -407,6 +407,9 @@ class BlobState(NamedTuple):
     frames in which a hand covers it, which :class:`BlobInfo` reports as not measured)."""
     ambiguous: Bool[Array, " 3"]
     """Whether the hand overlapped another blob in the images in the last frame."""
+    head_reported: Float[Array, "3"]
+    """The head position last reported as measured: what :class:`BlobInfo` reports while a
+    hand covers the face."""
 
 
 class BlobInfo(NamedTuple):
@@ -930,7 +933,7 @@ def init(params: BlobParams, obs: ImageFeatures, *, key: PRNGKeyArray) -> BlobSt
     lost = jnp.where(found, 0, params.reacquire_after).astype(jnp.int32)
     none = jnp.zeros((NUM_BLOBS,), bool)
     return BlobState(particles=parts, position=pos, velocity=jnp.zeros_like(pos), lost=lost,
-                     measured=none, ambiguous=none)  # fmt: skip
+                     measured=none, ambiguous=none, head_reported=pos[HEAD])  # fmt: skip
 
 
 def step(
@@ -1099,12 +1102,19 @@ def step(
     # a freshly seeded blob is searched from its seed, reported as measured from the next frame
     lost = jnp.where(seeded, params.reacquire_after - 1, lost).astype(jnp.int32)
 
+    # a covered head's filter follows the merged face-and-hand skin (measured: 85-143 mm off
+    # while a hand passed the face); the head itself hardly moves, and it is the root of both
+    # arm models: report it where it was last seen uncovered
+    head_seen = reported[HEAD] & ~seeded[HEAD]
+    head_reported = jnp.where(head_seen | seeded[HEAD], position[HEAD], state.head_reported)
+    out_position = position.at[HEAD].set(jnp.where(covered[HEAD] & ~head_seen, state.head_reported, position[HEAD]))
     pix = jnp.stack(
-        [project(cam, position).pixels for cam in (params.rig.left, params.rig.right)], axis=1
+        [project(cam, out_position).pixels for cam in (params.rig.left, params.rig.right)], axis=1
     )
     new_state = BlobState(particles=new_parts, position=position, velocity=velocity, lost=lost,
-                          measured=measured, ambiguous=ambiguous & ~seeded)  # fmt: skip
-    info = BlobInfo(position=position, confidence=jnp.where(frame_ok, confidence, 0.0),
+                          measured=measured, ambiguous=ambiguous & ~seeded,
+                          head_reported=head_reported)  # fmt: skip
+    info = BlobInfo(position=out_position, confidence=jnp.where(frame_ok, confidence, 0.0),
                     measured=reported & ~seeded, pixels=pix,
                     ray_only=ambiguous & active & frame_ok & ~seeded)  # fmt: skip
     return new_state, info

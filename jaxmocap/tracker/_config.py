@@ -51,23 +51,44 @@ class TrackerConfig(eqx.Module):
     min_prev_distance: float = eqx.field(static=True, default=0.005)
     """Floor (m) on the previous frame's distance error used as divisor in Algorithm 1 step 4:
     the paper divides by e_d^(t-1), which is 0 for a perfect estimate."""
-    reach_fraction: float = eqx.field(static=True, default=kin.REACH_FRACTION)
-    """Algorithm 2 step 2 clamp (paper: 0.95 (a + b))."""
+    reach_fraction: float = eqx.field(static=True, default=0.99)
+    """Algorithm 2 step 2 clamp of the IK samples' hand distance, as a fraction of a + b
+    (paper: 0.95, :data:`kinematics.REACH_FRACTION`; :meth:`paper` restores it). With 0.95 the
+    IK samples of a stretched arm end up to 5 % of the arm (34 mm at 1.75 m) short of the
+    measured hand: beyond t_d = 30 mm, so Algorithm 1 gives none of them an edge weight, and a
+    person with arms a few percent longer than the model's is never reached. Measured on 6
+    rendered mild-mismatch recordings (wave, fast circle, crossing arms, 40 frames, 2 seeds):
+    elbow 38.8 vs 48.1 mm mean, fail 5.6 vs 8.3 % (with ``alpha_prior``)."""
     alpha_left: tuple[float, float] = eqx.field(static=True, default=kin.ALPHA_BOUNDS_LEFT)
     """Elbow-circle angle range for the left arm. The paper's [-0.2, pi] in its frame; our body
     frame (x = subject's left) is the paper's turned by pi about y, so the range shifts by pi."""
     alpha_right: tuple[float, float] = eqx.field(static=True, default=kin.ALPHA_BOUNDS_RIGHT)
     """Elbow-circle angle range for the right arm (paper: [-pi, 0.2], shifted likewise)."""
+    alpha_prior: bool = eqx.field(static=True, default=True)
+    """Hold every particle, not only the IK samples, to the alpha range: a particle whose elbow
+    lies outside it by more than ``alpha_margin`` loses ``alpha_penalty`` in log weight (the
+    elbow mirrored across the shoulder-hand line fits a nearly straight arm as well). False:
+    the paper (the range bounds the IK samples only). Measured on the rendered static pose
+    (elbows bent 0.2 rad): the left elbow 60-90 mm off on the mirror arc for the second half of
+    the sequence without it, 6-30 mm with it; on 6 moving recordings elbow 38.8 vs 38.9 mm."""
+    alpha_margin: float = eqx.field(static=True, default=0.3)
+    """Radians beyond the alpha range before the prior applies."""
+    alpha_penalty: float = eqx.field(static=True, default=10.0)
+    """Log-weight penalty of a particle outside the range (s_g = 10: an edge error worse by 1)."""
     contour_points: int = eqx.field(static=True, default=10)
     """Points per silhouette line; 4 lines (upper arm, forearm) x 2 cameras per particle."""
-    angle_noise: float = eqx.field(static=True, default=0.25)
-    """Angle noise (rad) at edge error 1 (adaptive) or always (constant: times const_scale)."""
+    angle_noise: float = eqx.field(static=True, default=0.10)
+    """Angle noise (rad) at edge error 1 (adaptive) or always (constant: times const_scale).
+    With 0.25, a stretched arm's particles moved the hand 20-50 mm in each run: out of t_d,
+    where Algorithm 1 weighs by distance alone. 0.10 (with ``noise_floor`` 0.05) against 0.25
+    (0.15) on 9 rendered recordings (wave, fast circle, crossing arms, 3 seeds): fail 0.8 vs
+    4.9 %, elbow 36.9 vs 37.5 mm; 0.07 gave 40.8 mm."""
     offset_noise: float = eqx.field(static=True, default=0.005)
     """Shoulder-offset noise (m) at edge error 1. The edges say little about the shoulder (the
     upper arm meets a torso of the same shirt colour): with 0.02 the offsets random-walked to the
     cuboid's faces (shoulders 4-7 cm off, the hanging arm then bent to reach the hand); 0.005 gave
     elbow 58 vs 74 mm mean and 0.5 vs 15 init frames on 6 rendered mild-mismatch recordings."""
-    noise_floor: float = eqx.field(static=True, default=0.15)
+    noise_floor: float = eqx.field(static=True, default=0.05)
     """Adaptive noise never goes below this fraction of the full noise."""
     constant_noise_scale: float = eqx.field(static=True, default=0.5)
     """The constant-noise alternative uses this fraction of the full noise."""
@@ -135,6 +156,16 @@ class TrackerConfig(eqx.Module):
             )
         if self.fusion_softness < 0:
             raise ValueError(f"TrackerConfig.fusion_softness must be >= 0, got {self.fusion_softness}")
+
+    @classmethod
+    def paper(cls, **changes) -> "TrackerConfig":
+        """The algorithm as printed in Azad et al. (2008), where this configuration's defaults
+        depart from it: the 0.95 reach clamp, the alpha range bounding the IK samples only, the
+        weighted mean of all particles as the estimate, and no use of a hand known only by its
+        viewing ray. ``changes`` override fields as in the constructor."""
+        paper = {"reach_fraction": kin.REACH_FRACTION, "alpha_prior": False, "estimate": "mean",
+                 "ambiguous_hand": "ignore"}  # fmt: skip
+        return cls(**{**paper, **changes})
 
     @property
     def num_ik_particles(self) -> int:

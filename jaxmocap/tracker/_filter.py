@@ -168,6 +168,28 @@ def _ik_particles(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation
     return jnp.concatenate([theta, jnp.broadcast_to(offset, (n, 3))], axis=-1)
 
 
+def _outside_alpha_range(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation,
+                         particles: Float[Array, "P 7"]) -> Bool[Array, " P"]:  # fmt: skip
+    """Whether each particle's elbow lies outside the arm's alpha range (the human-like arc of
+    Section VII) by more than ``alpha_margin``.
+
+    Near a straight elbow the elbow in front of and behind the shoulder-hand line project
+    alike and fit the hand alike; only the IK samples are held to the human-like arc, and the
+    diffused particles drift onto the mirror arc (measured on the rendered static pose: the
+    left elbow settled at alpha = +1.3 against -2.2, 60-90 mm off, for the rest of the sequence).
+    """
+    lo, hi = p.alpha_range[0], p.alpha_range[1]
+
+    def alpha(q):
+        shoulder, elbow, hand = arm_points(dims, p, obs, q)
+        return kin.arm_alpha_from_elbow(obs.base_rotation, shoulder, elbow, hand, check=False)
+
+    al = jax.vmap(alpha)(particles)
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    off_centre = jnp.abs(jnp.mod(al - centre + jnp.pi, 2.0 * jnp.pi) - jnp.pi)
+    return off_centre > half + config.alpha_margin
+
+
 def _sigma(config: TrackerConfig, dtype, params: FilterParams | None = None) -> Array:
     angle, off = (config.angle_noise, config.offset_noise) if params is None else params[3:5]
     off = 0.0 * off if config.shoulder == "static" else off
@@ -237,6 +259,8 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
         parts = _clamp(config, p, parts)
         e_g, e_d = evaluate(parts)
         log_w, _, _ = fuse(e_g, e_d, state.e_d_prev, config, cue_on, params)
+        if config.alpha_prior:
+            log_w = log_w - config.alpha_penalty * _outside_alpha_range(config, dims, p, obs, parts)
         return parts, log_w + carried
 
     level = _noise_scale(config, state.e_g_prev, 0) / config.anneal[0]

@@ -168,12 +168,10 @@ def test_static_scene_init_and_convergence():
     np.testing.assert_allclose(state.position, POSE, atol=0.02)  # automatic initialisation
     # start every filter 4-5 cm off the truth: it must converge to the true centres
     off = np.array([[0.04, -0.02, 0.03], [-0.03, 0.03, -0.04], [0.03, 0.02, 0.04]])
-    start = jb.BlobState(
+    start = state._replace(
         particles=state.particles - state.position[:, None] + (POSE + off)[:, None],
         position=jnp.asarray(POSE + off, state.position.dtype),
-        velocity=state.velocity, lost=state.lost, measured=state.measured,
-        ambiguous=state.ambiguous,
-    )  # fmt: skip
+    )
     final, info = track_features(feats, key=1, state=start)
     err = errors_mm(info, POSE)
     # sub-pixel centroids: ~0.15 px of disparity from anti-aliased edges over different
@@ -288,6 +286,11 @@ def test_hand_in_front_of_the_face_is_not_a_wrong_measurement():
     # the head is tracked throughout but, while the hand covers it, not reported as measured
     assert np.all(meas[~over_face, 0]) and np.sum(~meas[over_face, 0]) >= 3
     assert err[meas[:, 0], 0].max() < 18.0 and err[:, 0].max() < 35.0
+    # a covered head is reported where it was last measured (its filter follows the merged skin)
+    pos = np.asarray(info.position)
+    for t in np.nonzero(~meas[:, 0])[0]:
+        last = np.nonzero(meas[:t, 0])[0][-1]
+        np.testing.assert_array_equal(pos[t, 0], pos[last, 0])
     # over the face the hand is located along its left-camera ray (depth from the prediction)
     ray = np.asarray(info.ray_only)
     assert not np.any(ray & meas) and ray[over_face, 1].sum() >= 3

@@ -290,3 +290,58 @@ def test_postprocessing_keeps_positions_and_removes_flips():
     r_raw = np.asarray(kin.axis_angle_to_matrix(raw[:, :3]))
     raw_steps = np.linalg.norm(np.asarray(kin.matrix_to_axis_angle(np.swapaxes(r_raw[:-1], 1, 2) @ r_raw[1:])), axis=1)
     assert raw_steps.max() > 0.5
+
+
+def test_ik_samples_of_a_stretched_arm_reach_the_hand():
+    """Algorithm 2's step-2 clamp leaves the IK hand |c| - f (a + b) short of a hand at |c|
+    (closed form): with the paper's f = 0.95 a straight arm's samples fall outside t_d, with the
+    default 0.99 inside it."""
+    from jaxmocap.tracker._filter import _ik_particles, arm_points
+
+    rig, dims, pose, grads, pts, p = _left_arm_setup(CFG)
+    offset = pose.left_shoulder_offset
+    shoulder = pts[0] + p.default_shoulder + offset
+    reach = float(dims.a + dims.b)
+    direction = jnp.array([0.3, 0.9, -0.3]) / jnp.linalg.norm(jnp.array([0.3, 0.9, -0.3]))
+    hand = shoulder + 0.995 * reach * direction  # an almost straight arm
+    obs = ArmObservation(grads, pts[0], hand, jnp.asarray(True), jnp.eye(3))
+    for fraction, inside in ((0.95, False), (0.99, True)):
+        cfg = TrackerConfig(reach_fraction=fraction, ik_noise=0.0)
+        assert (fraction == 0.99) == (TrackerConfig().reach_fraction == fraction)
+        ik = _ik_particles(cfg, dims, p, obs, offset, jr.key(0), 32)
+        hands = jax.vmap(lambda q: arm_points(dims, p, obs, q)[2])(ik)
+        short = np.linalg.norm(np.asarray(hands - hand), axis=-1)
+        np.testing.assert_allclose(short, (0.995 - fraction) * reach, atol=1e-5)
+        assert bool(np.all(short < cfg.t_d)) == inside
+    assert TrackerConfig.paper().reach_fraction == kin.REACH_FRACTION == 0.95
+
+
+def test_alpha_prior_marks_elbows_off_the_human_arc():
+    """Configurations built by Algorithm 2 at a known alpha: inside the arm's range (or within
+    the margin) they pass, beyond it they are marked; the filter's weights drop by the penalty."""
+    from jaxmocap.tracker._filter import _outside_alpha_range
+
+    rig, dims, pose, grads, pts, p = _left_arm_setup(CFG)
+    obs = _arm_obs(grads, pts, 0)
+    offset = pose.left_shoulder_offset
+    shoulder = pts[0] + p.default_shoulder + offset
+    lo, hi = CFG.alpha_left
+    m = CFG.alpha_margin
+    alphas = np.array([lo + 0.1, 0.5 * (lo + hi), hi - 0.1, hi + 0.5 * m, hi + 2 * m, lo - 2 * m, hi + 2.5])
+    expect = np.array([False, False, False, False, True, True, True])
+    theta = jax.vmap(lambda a: kin.arm_inverse_kinematics(jnp.eye(3), shoulder, pts[3], dims.a, dims.b, a))(
+        jnp.asarray(alphas)
+    )
+    parts = jnp.concatenate([theta, jnp.broadcast_to(offset, (len(alphas), 3))], -1)
+    np.testing.assert_array_equal(np.asarray(_outside_alpha_range(CFG, dims, p, obs, parts)), expect)
+    # off: the paper's filter holds only its IK samples to the range
+    st = ArmState(parts, jnp.zeros(len(alphas)), parts[1], jnp.asarray(1e-4), jnp.asarray(0.2))
+    for prior in (True, False):
+        cfg = TrackerConfig(num_particles=len(alphas), num_runs=1, alpha_prior=prior, ik_sampling=False,
+                            angle_noise=0.0, offset_noise=0.0)  # fmt: skip
+        new, _ = arm_step(cfg, dims, rig, p, st, obs, key=jr.key(0))
+        e_g, e_d = jax.vmap(lambda q: particle_errors(cfg, dims, rig, p, obs, q))(new.particles)
+        plain = fuse_prioritized(e_g, e_d, st.e_d_prev, cfg, jnp.asarray(True))[0]
+        outside = np.asarray(_outside_alpha_range(cfg, dims, p, obs, new.particles))
+        np.testing.assert_allclose(np.asarray(new.log_weights), np.asarray(plain) - prior * cfg.alpha_penalty * outside,
+                                   rtol=1e-6, atol=1e-5)  # fmt: skip
