@@ -184,7 +184,9 @@ def _outside_alpha_range(config: TrackerConfig, dims, p: ArmParams, obs: ArmObse
         shoulder, elbow, hand = arm_points(dims, p, obs, q)
         return kin.arm_alpha_from_elbow(obs.base_rotation, shoulder, elbow, hand, check=False)
 
-    al = jax.vmap(alpha)(particles)
+    # the barrier keeps XLA from merging this forward kinematics with the likelihood's: merged,
+    # it was fused differently in sharded and one-device programs (1 ulp apart from frame 1)
+    al = jax.vmap(alpha)(jax.lax.optimization_barrier(particles))
     centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     off_centre = jnp.abs(jnp.mod(al - centre + jnp.pi, 2.0 * jnp.pi) - jnp.pi)
     return off_centre > half + config.alpha_margin
