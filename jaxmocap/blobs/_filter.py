@@ -170,7 +170,8 @@ class BlobParams(eqx.Module):
     reacquire_after: Int[Array, ""]
     """Frames a blob must be lost before it is re-seeded from the skin blob candidates."""
     max_disparity_change: Float[Array, ""]
-    """Largest change (pixels) the grey-level match may make to the centroids' disparity;
+    """Largest change (pixels) the grey-level match may make to the disparity expected of the
+    triangulated centroids (of the sphere's surface in front of them with ``surface_depth``);
     beyond it the match is rejected and the centroids are triangulated."""
     max_match_std: Float[Array, ""]
     """Largest standard deviation (pixels) of the matched translation, from the residuals, of
@@ -585,8 +586,8 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers):
     at 2 m). Here the window of claimed skin pixels of the left image (:func:`_claimed_grid`
     at the projection of ``X``), eroded by ``match_erosion`` pixels, is matched into the right
     image by Gauss-Newton on ``sum_i w_i (I_r(p_i + t) + beta - I_l(p_i))^2`` over the
-    translation ``t`` (from the projection of ``X``) and a brightness offset ``beta``
-    (Lucas-Kanade); the shading of the skin is the texture. The left centroid and its match
+    translation ``t`` (from the disparity of the sphere's surface in front of ``X``) and a
+    brightness offset ``beta`` (Lucas-Kanade); the shading of the skin is the texture. The left centroid and its match
     are triangulated. That point lies on the visible surface: the sphere model places the blob's
     centre ``k R_b`` behind it along the viewing ray, ``k = sum_i g_i^2 sqrt(1 - rho_i^2) /
     sum_i g_i^2`` (the depth of a sphere's surface at normalised image distance ``rho_i`` from
@@ -637,7 +638,15 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers):
         delta = -jnp.linalg.solve(A, g)
         return t + delta[:2], beta + delta[2]
 
-    t0 = c_r - c_l
+    # start from (and gate against) the disparity of the sphere's surface in front of X on the
+    # left ray, 2/3 R_b nearer (the disc mean of sqrt(1 - rho^2)): the match finds the surface,
+    # and at 2 m it lies 0.5-0.7 px of disparity off the centre's; measured against the centre's,
+    # 1-in-8 good matches of a still hand failed the gate (60 mm depth jumps in the output)
+    centre_l = -cam_l.R_cam_from_world.T @ cam_l.t_cam_from_world
+    ray = X - centre_l
+    ray = ray / jnp.sqrt(jnp.sum(ray * ray) + 1e-12)
+    X_front = X - params.surface_depth * (2.0 / 3.0) * params.radius[b] * ray
+    t0 = project(cam_r, X_front).pixels - c_l
     t, beta = lax.fori_loop(0, params.match_iterations, gn, (t0, jnp.zeros((), dtype)))
     x, y = ul + t[0], vl + t[1]
     gx = 0.5 * (_bilinear(img_r, x + 1.0, y) - _bilinear(img_r, x - 1.0, y))
@@ -656,7 +665,6 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers):
     X_s = triangulate(params.rig, c_l, c_l + t)
     rho2 = ((ul - c_l[0]) ** 2 + (vl - c_l[1]) ** 2) / (r[0] * r[0])
     k = jnp.sum(info * jnp.sqrt(jnp.clip(1.0 - rho2, 0.0, 1.0))) / jnp.maximum(jnp.sum(info), 1e-9)
-    centre_l = -cam_l.R_cam_from_world.T @ cam_l.t_cam_from_world
     ray = X_s - centre_l
     ray = ray / jnp.sqrt(jnp.sum(ray * ray) + 1e-12)
     X_c = X_s + params.surface_depth * k * params.radius[b] * ray

@@ -117,3 +117,16 @@ def test_arm_reach_parameters_are_checked():
         jb.BlobParams(rig, shoulders=((0.2, 0.2, 0.0),))
     with pytest.raises(ValueError, match="arm_reach must be a finite positive number"):
         jb.BlobParams(rig, arm_reach=-1.0)
+
+
+def test_still_hands_are_measured_without_depth_jumps():
+    # a held pose: the grey-level match sets each frame's disparity to the hand's surface; it
+    # was gated against the disparity of the blob's centre, 0.5-0.7 px away at 2 m, and about
+    # one good match in eight fell back to the silhouettes (60-70 mm deeper for that frame)
+    m = scene.builtin_motion("raise_both_arms", num_frames=40)
+    still = m._replace(positions=np.repeat(m.positions[13:14], 24, axis=0))
+    info, truth, visible = run(still, 0, 24)
+    pos, meas = np.asarray(info.position)[4:, 1:], np.asarray(info.measured)[4:, 1:]
+    assert meas.all() and visible[4:].all()
+    spread = np.linalg.norm(pos - np.median(pos, axis=0), axis=-1) * 1000
+    assert spread.max() < 25.0, spread.round(1)
