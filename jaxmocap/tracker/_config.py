@@ -65,8 +65,9 @@ class TrackerConfig(eqx.Module):
     alpha_right: tuple[float, float] = eqx.field(static=True, default=kin.ALPHA_BOUNDS_RIGHT)
     """Elbow-circle angle range for the right arm (paper: [-pi, 0.2], shifted likewise)."""
     alpha_prior: bool = eqx.field(static=True, default=True)
-    """Hold every particle, not only the IK samples, to the alpha range: a particle whose elbow
-    lies outside it by more than ``alpha_margin`` loses ``alpha_penalty`` in log weight (the
+    """Hold every particle, not only the IK samples, to the alpha range: in the first run of
+    each frame a particle whose elbow lies outside it by more than ``alpha_margin`` loses
+    ``alpha_penalty`` in log weight (the
     elbow mirrored across the shoulder-hand line fits a nearly straight arm as well). False:
     the paper (the range bounds the IK samples only). Measured on the rendered static pose
     (elbows bent 0.2 rad): the left elbow 60-90 mm off on the mirror arc for the second half of

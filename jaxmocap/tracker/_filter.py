@@ -261,7 +261,10 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
         parts = _clamp(config, p, parts)
         e_g, e_d = evaluate(parts)
         log_w, _, _ = fuse(e_g, e_d, state.e_d_prev, config, cue_on, params)
-        if config.alpha_prior:
+        if with_ik and config.alpha_prior:
+            # in the first run only: the three annealing runs after it diffuse too little to
+            # reach the mirror arc, and the prior's own kinematics must not fuse with the
+            # likelihood's (see _outside_alpha_range), which makes it cost ~1 us a particle
             log_w = log_w - config.alpha_penalty * _outside_alpha_range(config, dims, p, obs, parts)
         return parts, log_w + carried
 
