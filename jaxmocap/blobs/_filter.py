@@ -193,7 +193,13 @@ class BlobParams(eqx.Module):
     cell: int = eqx.field(static=True)
     """Cell size (pixels) of the likelihood's summed-area tables."""
     window_samples: int = eqx.field(static=True)
-    """Side of the sample grid of the mean-shift window."""
+    """Side of the sample grid of the head's mean-shift window (pixels at stride 1 up to that
+    width, every other pixel or sparser beyond)."""
+    hand_window_samples: int = eqx.field(static=True)
+    """Side of the sample grid of a hand's mean-shift and grey-level match window. A hand's
+    window (``k_w r``, 37 px wide at 2 m) needs fewer samples than the head's (55 px): at 48
+    instead of 64 the blob step took 3.0 instead of 5.0 ms, hand error 7.3 vs 7.4 mm on the
+    rendered quick set (benchmarks/blobs.py); the head at 48 moved by up to 13 mm."""
     mean_shift_iterations: int = eqx.field(static=True)
     """Mean-shift steps per image and frame."""
     detect_cell: int = eqx.field(static=True)
@@ -252,6 +258,7 @@ class BlobParams(eqx.Module):
         num_particles: int = 128,
         cell: int = 2,
         window_samples: int = 64,
+        hand_window_samples: int = 48,
         mean_shift_iterations: int = 3,
         detect_cell: int = 4,
         max_candidates: int = 16,
@@ -307,7 +314,7 @@ class BlobParams(eqx.Module):
             )
         integers = (
             ("num_particles", num_particles, 2), ("cell", cell, 1),
-            ("window_samples", window_samples, 4),
+            ("window_samples", window_samples, 4), ("hand_window_samples", hand_window_samples, 4),
             ("mean_shift_iterations", mean_shift_iterations, 0), ("detect_cell", detect_cell, 1),
             ("max_candidates", max_candidates, 3), ("reacquire_after", reacquire_after, 1),
             ("max_coast", max_coast, 1), ("closing", closing, 1),
@@ -366,6 +373,7 @@ class BlobParams(eqx.Module):
         self.num_particles = int(num_particles)
         self.cell = int(cell)
         self.window_samples = int(window_samples)
+        self.hand_window_samples = int(hand_window_samples)
         self.mean_shift_iterations = int(mean_shift_iterations)
         self.detect_cell = int(detect_cell)
         self.max_candidates = int(max_candidates)
@@ -504,18 +512,18 @@ def _log_likelihood(params, tables, b, X, others, active):
 # ----------------------------------------------------------------------------- refinement
 
 
-def _claimed_grid(params, mask, cam, centre, r, all_centres, all_r, b, claimers):
+def _claimed_grid(params, mask, cam, centre, r, all_centres, all_r, b, claimers, samples):
     """The pixel lattice of the window around ``centre`` and which of its pixels this blob
     claims: ``(uu (1, G), vv (G, 1), skin in the window (G, G), claimed skin (G, G), stride)``.
 
     The disc (radius ``k_w r``) is sampled on the pixel lattice with an integer stride (1 unless
-    the disc is wider than ``window_samples`` pixels), so every sample is a pixel centre and the
+    the disc is wider than ``samples`` pixels), so every sample is a pixel centre and the
     centroid has no rounding bias. For the head, pixels more than ``head_cut * r`` below the
     centre are left out (the neck continues the face downwards). A skin pixel is claimed if it
     is nearer (in units of each blob's projected radius) to this blob than to any other
     unambiguous active blob.
     """
-    G = params.window_samples
+    G = samples
     w = params.window_scale * r
     stride = jnp.maximum(jnp.ceil(2.0 * w / G), 1.0)
     offs = (jnp.arange(G, dtype=centre.dtype) - G // 2) * stride
@@ -539,7 +547,7 @@ def _claimed_grid(params, mask, cam, centre, r, all_centres, all_r, b, claimers)
     return uu, vv, skin & in_disc, skin & in_disc & claimed, stride
 
 
-def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b, claimers):
+def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b, claimers, samples):
     """One mean-shift step: centroid of this blob's claimed skin pixels (:func:`_claimed_grid`).
 
     Returns:
@@ -548,7 +556,7 @@ def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b, claim
         (the blob is cut by it: its centroid is biased, differently in the two views).
     """
     uu, vv, _, use, stride = _claimed_grid(
-        params, mask, cam, centre, r, all_centres, all_r, b, claimers
+        params, mask, cam, centre, r, all_centres, all_r, b, claimers, samples
     )
     wgt = use.astype(centre.dtype)
     n = jnp.sum(wgt)
@@ -577,7 +585,7 @@ def _bilinear(img: Array, x: Array, y: Array) -> Array:
     return (a * (1 - fx) + b_ * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
 
 
-def _match(params, gray, skin, X, b, all_pix, all_r, claimers):
+def _match(params, gray, skin, X, b, all_pix, all_r, claimers, samples):
     """Grey-level stereo match of a blob: the disparity of its skin, sub-pixel.
 
     Skin silhouettes give poor disparities: the mixed pixels on a blob's outline take the
@@ -587,8 +595,8 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers):
     at the projection of ``X``), eroded by ``match_erosion`` pixels, is matched into the right
     image by Gauss-Newton on ``sum_i w_i (I_r(p_i + t) + beta - I_l(p_i))^2`` over the
     translation ``t`` (from the disparity of the sphere's surface in front of ``X``) and a
-    brightness offset ``beta`` (Lucas-Kanade); the shading of the skin is the texture. The left centroid and its match
-    are triangulated. That point lies on the visible surface: the sphere model places the blob's
+    brightness offset ``beta`` (Lucas-Kanade); the shading of the skin is the texture. The left
+    centroid and its match are triangulated. That point lies on the visible surface: the sphere model places the blob's
     centre ``k R_b`` behind it along the viewing ray, ``k = sum_i g_i^2 sqrt(1 - rho_i^2) /
     sum_i g_i^2`` (the depth of a sphere's surface at normalised image distance ``rho_i`` from
     its centre, averaged with the weights ``g_i^2`` that the match gives the pixels).
@@ -605,7 +613,7 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers):
     c_l = project(cam_l, X).pixels
     c_r = project(cam_r, X).pixels
     uu, vv, window, use, _ = _claimed_grid(
-        params, skin[0], cam_l, c_l, r[0], all_pix[:, 0], all_r[:, 0], b, claimers
+        params, skin[0], cam_l, c_l, r[0], all_pix[:, 0], all_r[:, 0], b, claimers, samples
     )
     # skin of another blob in the window: the regions touch (a hand at the face or at the other
     # hand), the window's texture is partly theirs, at their depth: no match
@@ -679,9 +687,10 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers):
     return jnp.where(ok, X_c, X), ok, t_std
 
 
-def _refine(params, skin, gray, X_est, b, all_pix, all_r, claimers):
+def _refine(params, skin, gray, X_est, b, all_pix, all_r, claimers, samples):
     """Mean-shift the projections of ``X_est`` in both images and triangulate; then, for the
     hands, the grey-level match (:func:`_match`) sets the depth when ``gray`` is given.
+    ``samples``: side of the windows' sample grid (:func:`_claimed_grid`).
 
     Returns:
         ``(X, ok, clipped)``: the refined point (``X_est`` where refinement failed), whether it
@@ -694,7 +703,7 @@ def _refine(params, skin, gray, X_est, b, all_pix, all_r, claimers):
 
         def body(_, carry, c=c, cam=cam, r=r):
             return _claimed_centroid(
-                params, skin[c], cam, carry[0], r, all_pix[:, c], all_r[:, c], b, claimers
+                params, skin[c], cam, carry[0], r, all_pix[:, c], all_r[:, c], b, claimers, samples
             )
 
         init = (centre, jnp.zeros((), centre.dtype), jnp.zeros((), bool))
@@ -710,7 +719,7 @@ def _refine(params, skin, gray, X_est, b, all_pix, all_r, claimers):
         # :func:`step` passes ``gray`` for the hands only: the head's skin is the face, which
         # the hair cuts off at the top and the back; its outline is a poor sphere and the
         # sphere's surface depth does not apply
-        X_m, _, _ = _match(params, gray, skin, X_ref, b, all_pix, all_r, claimers)
+        X_m, _, _ = _match(params, gray, skin, X_ref, b, all_pix, all_r, claimers, samples)
         X_ref = jnp.where(enough, X_m, X_ref)
     near = jnp.sum((X_ref - X_est) ** 2) < params.gate**2
     ok = enough & near & jnp.all(jnp.isfinite(X_ref))
@@ -1020,10 +1029,11 @@ def step(
     claimers = active & ~ambiguous
     # the head without, the hands (vmapped) with the grey-level match
     head_ref, _, head_clip = _refine(
-        params, obs.skin, None, est[HEAD], HEAD, est_pix, est_r, claimers
+        params, obs.skin, None, est[HEAD], HEAD, est_pix, est_r, claimers, params.window_samples
     )
     hand_ref, _, hand_clip = jax.vmap(
-        lambda X, b: _refine(params, obs.skin, obs.gray, X, b, est_pix, est_r, claimers)
+        lambda X, b: _refine(params, obs.skin, obs.gray, X, b, est_pix, est_r, claimers,
+                             params.hand_window_samples)
     )(est[1:], blob_ids[1:])
     refined = jnp.concatenate([head_ref[None], hand_ref])
     clipped = jnp.concatenate([head_clip[None], hand_clip])
