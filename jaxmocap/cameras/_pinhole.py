@@ -371,13 +371,22 @@ def _undistort_k_jvp(iterations, newton_steps, primals, tangents):
     return xy, jnp.stack([(d * rx - b * ry) / det, (a * ry - b * rx) / det], -1)
 
 
+def _rotate(R: Array, points: Array, *, transpose: bool = False) -> Array:
+    """``R @ p`` (``R^T @ p``) for every point, as multiply-adds. XLA:CPU lowers a batched 3x3
+    ``einsum`` to a matrix product, which cannot fuse with the code that made the points or
+    uses the result (measured: :func:`project` of 640k points 9.8 ms that way, 2.0 ms this)."""
+    R = R.T if transpose else R
+    x, y, z = points[..., 0], points[..., 1], points[..., 2]
+    return jnp.stack([R[i, 0] * x + R[i, 1] * y + R[i, 2] * z for i in range(3)], axis=-1)
+
+
 def world_to_camera(
     camera: Camera, points: Float[ArrayLike, "*batch 3"]
 ) -> Float[Array, "*batch 3"]:
     """``R_cam_from_world @ X + t_cam_from_world`` for world points ``X``."""
     points = _as_float(camera, points)
     _check_last(points, 3, "points")
-    rotated = jnp.einsum("ij,...j->...i", camera.R_cam_from_world, points)
+    rotated = _rotate(camera.R_cam_from_world, points)
     return rotated + jnp.broadcast_to(camera.t_cam_from_world, rotated.shape)
 
 
@@ -388,7 +397,7 @@ def camera_to_world(
     points = _as_float(camera, points)
     _check_last(points, 3, "points")
     shifted = points - jnp.broadcast_to(camera.t_cam_from_world, points.shape)
-    return jnp.einsum("ji,...j->...i", camera.R_cam_from_world, shifted)
+    return _rotate(camera.R_cam_from_world, shifted, transpose=True)
 
 
 def camera_center(camera: Camera) -> Float[Array, "3"]:
@@ -535,7 +544,7 @@ def backproject(
     xy = pixels_to_normalized(camera, pixels, iterations=iterations, newton_steps=newton_steps)
     d_cam = jnp.concatenate([xy, jnp.ones_like(xy[..., :1])], -1)
     d_cam = d_cam / safe_norm(d_cam, keepdims=True)
-    direction = jnp.einsum("ji,...j->...i", camera.R_cam_from_world, d_cam)
+    direction = _rotate(camera.R_cam_from_world, d_cam, transpose=True)
     origin = jnp.broadcast_to(camera_center(camera), direction.shape)
     return Ray(origin=origin, direction=direction)
 
