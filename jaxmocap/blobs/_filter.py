@@ -585,6 +585,15 @@ def _bilinear(img: Array, x: Array, y: Array) -> Array:
     return (a * (1 - fx) + b_ * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
 
 
+def _inverse3(A: Array) -> Array:
+    """Inverse of a 3x3 matrix by its adjugate: the match's normal matrices are symmetric
+    and damped (never singular), and a LAPACK call per Gauss-Newton step and hand costs more
+    than the whole step's arithmetic on these CPUs."""
+    c0, c1, c2 = A[:, 0], A[:, 1], A[:, 2]
+    adj_t = jnp.stack([jnp.cross(c1, c2), jnp.cross(c2, c0), jnp.cross(c0, c1)])
+    return adj_t / jnp.dot(c0, adj_t[0])
+
+
 def _match(params, gray, skin, X, b, all_pix, all_r, claimers, samples):
     """Grey-level stereo match of a blob: the disparity of its skin, sub-pixel.
 
@@ -643,7 +652,7 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers, samples):
         jac = jnp.stack([gx, gy, jnp.ones_like(gx)], -1)  # (G, G, 3)
         A = jnp.einsum("ij,ijk,ijl->kl", w, jac, jac) + 1e-3 * jnp.eye(3, dtype=dtype)
         g = jnp.einsum("ij,ijk,ij->k", w, jac, res)
-        delta = -jnp.linalg.solve(A, g)
+        delta = -_inverse3(A) @ g
         return t + delta[:2], beta + delta[2]
 
     # start from (and gate against) the disparity of the sphere's surface in front of X on the
@@ -667,7 +676,7 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers, samples):
     sigma2 = jnp.sum(w * res * res) / jnp.maximum(n - 3.0, 1.0)
     jac = jnp.stack([gx, gy, jnp.ones_like(gx)], -1)
     A = jnp.einsum("ij,ijk,ijl->kl", w, jac, jac) + 1e-3 * jnp.eye(3, dtype=dtype)
-    cov = sigma2 * jnp.linalg.inv(A)
+    cov = sigma2 * _inverse3(A)
     t_std = jnp.sqrt(jnp.maximum(jnp.maximum(cov[0, 0], cov[1, 1]), 0.0))
     snr = jnp.sum(info) / jnp.maximum(n * sigma2, 1e-9)
     X_s = triangulate(params.rig, c_l, c_l + t)
