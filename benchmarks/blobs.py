@@ -89,7 +89,8 @@ def render(out_dir, motions, frames, mismatch, distractors, seed):
     for k, m in enumerate(motions):
         cfg = scene.SceneConfig(mismatch=mismatch, seed=seed + k, distractors=distractors)
         # the settings in the name: a --recordings folder is reused by runs with the same ones
-        path = pathlib.Path(out_dir) / f"{m}_{mismatch}_{seed + k}_{frames}{'_distractors' if distractors else ''}"
+        name = f"{m}_{mismatch}_{seed + k}_{frames}" + ("_distractors" if distractors else "")
+        path = pathlib.Path(out_dir) / name
         if not (path / "scene.json").exists():
             scene.render_recording(f"builtin:{m}", path, cfg, num_frames=frames, fps=30.0)
         paths.append(path)
@@ -192,7 +193,8 @@ def main(argv=None):
     ap.add_argument("--mismatch", default="mild", choices=("none", "mild", "strong"))
     ap.add_argument("--distractors", action="store_true", help="skin-coloured objects in the room")
     ap.add_argument(
-        "--recordings", metavar="DIR", help="render into DIR (kept, and reused by later runs with the same settings) instead of a temp dir"
+        "--recordings", metavar="DIR",
+        help="render into DIR (kept, and reused by later runs with the same settings) instead of a temp dir",
     )
     ap.add_argument("--seed", type=int, default=2, help="scene seed of the first motion")
     args = ap.parse_args(argv)

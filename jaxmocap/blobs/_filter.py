@@ -198,7 +198,7 @@ class BlobParams(eqx.Module):
     hand_window_samples: int = eqx.field(static=True)
     """Side of the sample grid of a hand's mean-shift and grey-level match window. A hand's
     window (``k_w r``, 37 px wide at 2 m) needs fewer samples than the head's (55 px): at 48
-    instead of 64 the blob step took 3.0 instead of 5.0 ms, hand error 7.3 vs 7.4 mm on the
+    instead of 64 the blob step took 3.6 instead of 4.4 ms, hand error 7.3 vs 7.4 mm on the
     rendered quick set (benchmarks/blobs.py); the head at 48 moved by up to 13 mm."""
     mean_shift_iterations: int = eqx.field(static=True)
     """Mean-shift steps per image and frame."""
@@ -605,8 +605,8 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers, samples):
     image by Gauss-Newton on ``sum_i w_i (I_r(p_i + t) + beta - I_l(p_i))^2`` over the
     translation ``t`` (from the disparity of the sphere's surface in front of ``X``) and a
     brightness offset ``beta`` (Lucas-Kanade); the shading of the skin is the texture. The left
-    centroid and its match are triangulated. That point lies on the visible surface: the sphere model places the blob's
-    centre ``k R_b`` behind it along the viewing ray, ``k = sum_i g_i^2 sqrt(1 - rho_i^2) /
+    centroid and its match are triangulated. That point lies on the visible surface: the sphere
+    model places the blob's centre ``k R_b`` behind it along the viewing ray, ``k = sum_i g_i^2 sqrt(1 - rho_i^2) /
     sum_i g_i^2`` (the depth of a sphere's surface at normalised image distance ``rho_i`` from
     its centre, averaged with the weights ``g_i^2`` that the match gives the pixels).
 

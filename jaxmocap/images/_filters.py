@@ -155,7 +155,7 @@ def gaussian_blur(image: Float[ArrayLike, "H W"], sigma: float) -> Float[Array, 
         pad[axis] = (r, r)
         p = jnp.pad(q, pad, mode="reflect")  # NumPy's "reflect" is BORDER_REFLECT_101
         tap = lambda i: lax.slice_in_dim(p, i, i + n, axis=axis)  # noqa: E731
-        # the kernel is symmetric: one product per pair of taps (exact in integers; 1.7 -> 1.1 ms
+        # the kernel is symmetric: one product per pair of taps (exact in integers; 1.7 -> 1.5 ms
         # for a 640x480 stereo pair at sigma 2.5)
         acc = int(w[r]) * tap(r)
         for i in range(r):
