@@ -606,9 +606,10 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers, samples):
     translation ``t`` (from the disparity of the sphere's surface in front of ``X``) and a
     brightness offset ``beta`` (Lucas-Kanade); the shading of the skin is the texture. The left
     centroid and its match are triangulated. That point lies on the visible surface: the sphere
-    model places the blob's centre ``k R_b`` behind it along the viewing ray, ``k = sum_i g_i^2 sqrt(1 - rho_i^2) /
-    sum_i g_i^2`` (the depth of a sphere's surface at normalised image distance ``rho_i`` from
-    its centre, averaged with the weights ``g_i^2`` that the match gives the pixels).
+    model places the blob's centre ``k R_b`` behind it along the viewing ray,
+    ``k = sum_i g_i^2 sqrt(1 - rho_i^2) / sum_i g_i^2`` (the depth of a sphere's surface at
+    normalised image distance ``rho_i`` from its centre, averaged with the weights ``g_i^2`` that
+    the match gives the pixels).
 
     Returns:
         ``(X_new, ok, t_std)``; ``X`` where the match is rejected (skin of another blob in
@@ -620,7 +621,6 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers, samples):
     cam_l, cam_r = params.rig.left, params.rig.right
     r = _projected_radius(params, X, params.radius[b])
     c_l = project(cam_l, X).pixels
-    c_r = project(cam_r, X).pixels
     uu, vv, window, use, _ = _claimed_grid(
         params, skin[0], cam_l, c_l, r[0], all_pix[:, 0], all_r[:, 0], b, claimers, samples
     )
@@ -659,7 +659,7 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers, samples):
     # left ray, 2/3 R_b nearer (the disc mean of sqrt(1 - rho^2)): the match finds the surface,
     # and at 2 m it lies 0.5-0.7 px of disparity off the centre's; measured against the centre's,
     # 1-in-8 good matches of a still hand failed the gate (60 mm depth jumps in the output)
-    centre_l = -cam_l.R_cam_from_world.T @ cam_l.t_cam_from_world
+    centre_l = camera_center(cam_l)
     ray = X - centre_l
     ray = ray / jnp.sqrt(jnp.sum(ray * ray) + 1e-12)
     X_front = X - params.surface_depth * (2.0 / 3.0) * params.radius[b] * ray
@@ -1134,7 +1134,7 @@ def step(
     # arm models: report it where it was last seen uncovered
     head_seen = reported[HEAD] & ~seeded[HEAD]
     head_reported = jnp.where(head_seen | seeded[HEAD], position[HEAD], state.head_reported)
-    out_position = position.at[HEAD].set(jnp.where(covered[HEAD] & ~head_seen, state.head_reported, position[HEAD]))
+    out_position = position.at[HEAD].set(jnp.where(covered[HEAD], state.head_reported, position[HEAD]))
     pix = jnp.stack(
         [project(cam, out_position).pixels for cam in (params.rig.left, params.rig.right)], axis=1
     )
