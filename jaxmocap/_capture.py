@@ -20,6 +20,7 @@ from jaxtyping import Array, Bool, Float, PRNGKeyArray, UInt8
 
 import kinematics as kin
 
+from . import _random as rng
 from . import blobs as blob_tracking
 from ._recording import Recording, open_recording
 from .cameras import StereoRig
@@ -120,7 +121,7 @@ def _features(model: CaptureModel, left, right):
 def capture_init(model: CaptureModel, left: UInt8[Array, "H W 3"], right: UInt8[Array, "H W 3"], *,
                  key: PRNGKeyArray) -> CaptureState:  # fmt: skip
     """Initial state from the first stereo pair (blobs found automatically, arms from a prior)."""
-    k1, k2 = jr.split(key)
+    k1, k2 = rng.split(key)
     feats = _features(model, left, right)
     bstate = blob_tracking.init(model.blobs, feats, key=k1)
     return CaptureState(bstate, init_tracker(model.config, model.dims, key=k2, dtype=jnp.float32))
@@ -129,7 +130,7 @@ def capture_init(model: CaptureModel, left: UInt8[Array, "H W 3"], right: UInt8[
 def capture_step(model: CaptureModel, state: CaptureState, left: UInt8[Array, "H W 3"],
                  right: UInt8[Array, "H W 3"], *, key: PRNGKeyArray) -> tuple[CaptureState, CaptureFrame]:  # fmt: skip
     """One frame of the whole chain (Table I of paper A: all stages)."""
-    k1, k2 = jr.split(key)
+    k1, k2 = rng.split(key)
     feats = _features(model, left, right)
     bstate, binfo = blob_tracking.step(model.blobs, state.blobs, feats, key=k1)
     obs = FrameObservation(
@@ -177,7 +178,7 @@ def capture_observations(model: CaptureModel, state: blob_tracking.BlobState, le
     def body(bst, xs):
         l_img, r_img, k = xs
         feats = _features(model, l_img, r_img)
-        bst, binfo = blob_tracking.step(model.blobs, bst, feats, key=jr.split(k)[0])
+        bst, binfo = blob_tracking.step(model.blobs, bst, feats, key=rng.split(k)[0])
         obs = FrameObservation(gradients=feats.gradient, head=binfo.position[0], hands=binfo.position[1:],
                                hands_measured=binfo.measured[1:], base_rotation=jnp.eye(3, dtype=jnp.float32),
                                head_measured=binfo.measured[0], hands_ray_only=binfo.ray_only[1:])  # fmt: skip

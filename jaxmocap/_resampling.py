@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int, PRNGKeyArray
+
+from . import _random as rng
 
 
 def systematic_resample(
@@ -23,6 +24,6 @@ def systematic_resample(
     """
     w = jnp.exp(log_weights - jnp.max(log_weights))
     cdf = jnp.cumsum(w) / jnp.sum(w)
-    u = (jax.random.uniform(key, (), dtype=cdf.dtype) + jnp.arange(num, dtype=cdf.dtype)) / num
+    u = (rng.uniform(key, (), dtype=cdf.dtype) + jnp.arange(num, dtype=cdf.dtype)) / num
     idx = jnp.searchsorted(cdf, u, side="left")
     return jnp.clip(idx, 0, log_weights.shape[0] - 1).astype(jnp.int32)

@@ -77,6 +77,7 @@ import numpy as np
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 
+from .. import _random as rng
 from .._materialize import materialize
 from .._resampling import systematic_resample
 from ..cameras import StereoRig, camera_center, project, triangulate
@@ -903,7 +904,7 @@ def _reacquire_one(params, cand: BlobCandidates, b, positions, active, last):
 
 
 def _seed(key, centre, spread, num):
-    return centre + spread * jax.random.normal(key, (num, 3), dtype=centre.dtype)
+    return centre + spread * rng.normal(key, (num, 3), dtype=centre.dtype)
 
 
 def _check_obs(obs: ImageFeatures) -> None:
@@ -954,7 +955,7 @@ def init(params: BlobParams, obs: ImageFeatures, *, key: PRNGKeyArray) -> BlobSt
     found = found & frame_ok
     default = jnp.array([0.0, 0.0, 2.0], dtype=pos.dtype)
     pos = jnp.where(found[:, None], pos, default)
-    keys = jax.random.split(key, NUM_BLOBS)
+    keys = rng.split(key, NUM_BLOBS)
     parts = jax.vmap(lambda k, c: _seed(k, c, params.init_spread, params.num_particles))(keys, pos)
     lost = jnp.where(found, 0, params.reacquire_after).astype(jnp.int32)
     none = jnp.zeros((NUM_BLOBS,), bool)
@@ -983,12 +984,12 @@ def step(
     frame_ok = jnp.all(obs.valid)
     # stored once (:mod:`jaxmocap._materialize`): every particle's boxes sample the tables
     tables = materialize(_tables(params, obs.skin))
-    k_noise, k_res, k_seed = jax.random.split(key, 3)
+    k_noise, k_res, k_seed = rng.split(key, 3)
 
     # 1. prediction
     growth = jnp.minimum(1.0 + params.lost_growth * state.lost, params.max_growth)
     sigma = params.diffusion * growth  # (3,)
-    noise = jax.random.normal(k_noise, state.particles.shape, dtype=state.particles.dtype)
+    noise = rng.normal(k_noise, state.particles.shape, dtype=state.particles.dtype)
     pred_parts = state.particles + (state.velocity * params.dt)[:, None, :]
     pred_parts = pred_parts + sigma[:, None, None] * noise
     predicted = state.position + state.velocity * params.dt
@@ -1006,7 +1007,7 @@ def step(
         return est, parts[idx]
 
     blob_ids = jnp.arange(NUM_BLOBS)
-    est, res_parts = jax.vmap(one_blob)(blob_ids, pred_parts, jax.random.split(k_res, NUM_BLOBS))
+    est, res_parts = jax.vmap(one_blob)(blob_ids, pred_parts, rng.split(k_res, NUM_BLOBS))
 
     # ambiguity: a hand whose projected disc overlaps another active blob's in either image
     # cannot be told apart with skin colour alone (hand in front of the face, crossing hands)
@@ -1121,7 +1122,7 @@ def step(
         jnp.any(need), reacquire, lambda _: (position, jnp.zeros((NUM_BLOBS,), bool)), None
     )
     seeds = jax.vmap(lambda k, c: _seed(k, c, params.init_spread, P))(
-        jax.random.split(k_seed, NUM_BLOBS), seed_pos
+        rng.split(k_seed, NUM_BLOBS), seed_pos
     )
     new_parts = jnp.where(seeded[:, None, None], seeds, new_parts)
     position = jnp.where(seeded[:, None], seed_pos, position)
@@ -1178,11 +1179,11 @@ def track_blobs(
         raise ValueError("features hold no frames")
     if state is None:
         first = jax.tree_util.tree_map(lambda x: x[0], features)
-        state = init(params, first, key=jax.random.fold_in(key, 2**31 - 1))
+        state = init(params, first, key=rng.fold_in(key, 2**31 - 1))
     frames = jnp.arange(T)
 
     def body(s, xs):
         t, obs = xs
-        return step(params, s, obs, key=jax.random.fold_in(key, t))
+        return step(params, s, obs, key=rng.fold_in(key, t))
 
     return lax.scan(body, state, (frames, features))

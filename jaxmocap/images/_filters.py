@@ -119,14 +119,34 @@ def gaussian_kernel(sigma: float) -> "np.ndarray":
 
 GAUSSIAN_LEVELS = 1 << 14
 """Fixed-point steps per unit of :func:`gaussian_blur` (its input is in [0, 1])."""
-_WEIGHT_LEVELS = 1 << 14
+_WEIGHT_LEVELS = 1 << 16
+"""The kernel weights in fixed point sum to this (values of 2^14 levels times weights of 2^16
+stay below 2^31 in int32)."""
+
+
+def _integer_weights(kernel: "np.ndarray", total: int) -> "np.ndarray":
+    """A symmetric ``kernel`` (summing to 1) as symmetric integers summing to exactly ``total``:
+    rounded down, then the missing units handed out by largest remainder (a mirror pair of
+    taps takes two, the centre tap one)."""
+    c = len(kernel) // 2
+    scaled = kernel * total
+    w = np.floor(scaled).astype(np.int64)
+    short = int(total - w.sum())
+    for i in np.argsort(-(scaled - w)[: c + 1], kind="stable"):
+        need = 1 if i == c else 2
+        if need <= short:
+            w[i] += 1
+            w[len(w) - 1 - i] += i != c
+            short -= need
+    w[c] += short  # an odd unit the centre did not take above
+    return w
 
 
 def gaussian_blur(image: Float[ArrayLike, "H W"], sigma: float) -> Float[Array, "H W"]:
     """Gaussian smoothing of an image in [0, 1] as ``cv2.GaussianBlur(image, (0, 0), sigma)``
     for a float32 image: separable, ``BORDER_REFLECT_101``, to within ``1 / GAUSSIAN_LEVELS``.
 
-    Computed in fixed point (values and weights in ``1 / 2^14``, int32): integer sums
+    Computed in fixed point (values in ``1 / 2^14``, weights in ``1 / 2^16``, int32): integer sums
     are exact in any order, so the result is the same bits single, vmapped, scanned or fused
     differently (in float32 one FMA more or less changed the last bit).
 
@@ -146,8 +166,7 @@ def gaussian_blur(image: Float[ArrayLike, "H W"], sigma: float) -> Float[Array, 
     r = len(k) // 2
     if min(x.shape) <= r:
         raise ValueError(f"image {x.shape} is too small for a Gaussian of sigma {sigma} ({len(k)} taps)")
-    w = np.round(k * _WEIGHT_LEVELS).astype(np.int64)
-    total = int(w.sum())
+    w = _integer_weights(k, _WEIGHT_LEVELS)
     q = jnp.round(jnp.clip(x, 0.0, 1.0) * GAUSSIAN_LEVELS).astype(jnp.int32)
     for axis in (0, 1):
         n = q.shape[axis]
@@ -161,7 +180,11 @@ def gaussian_blur(image: Float[ArrayLike, "H W"], sigma: float) -> Float[Array, 
         for i in range(r):
             if w[i]:
                 acc = acc + int(w[i]) * (tap(i) + tap(2 * r - i))
-        q = (acc + total // 2) // total  # acc <= 2^14 * 2^14: no overflow
+        # the weights sum to 2^16 and acc >= 0: a truncating division by a power of two, which
+        # XLA:CPU emits as one fused shift. A floor division by another total became three
+        # loops (quotient, remainder, sign fix-up), each summing the taps again: the pipeline
+        # of a 640x480 stereo pair took 4.3-4.6 ms with it and 3.2 ms with this
+        q = lax.div(acc + _WEIGHT_LEVELS // 2, jnp.int32(_WEIGHT_LEVELS))  # acc <= 2^30: no overflow
     return q.astype(jnp.float32) * (1.0 / GAUSSIAN_LEVELS)
 
 

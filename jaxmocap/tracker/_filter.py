@@ -18,11 +18,11 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import jax.random as jr
 from jaxtyping import Array, Bool, Float, PRNGKeyArray
 
 import kinematics as kin
 
+from .. import _random as rng
 from .._resampling import systematic_resample
 from ..cameras import StereoRig, camera_center
 from ._config import FilterParams, TrackerConfig
@@ -157,14 +157,14 @@ def _ik_particles(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation
                   key: PRNGKeyArray, n: int) -> Array:  # fmt: skip
     """Section VII: ``n`` particles from Algorithm 2 with the measured hand, the shoulder from
     the previous offset, and alpha uniform in the arm's range."""
-    ka, kn = jr.split(key)
-    alpha = jr.uniform(ka, (n,), dtype=offset.dtype, minval=p.alpha_range[0], maxval=p.alpha_range[1])
+    ka, kn = rng.split(key)
+    alpha = rng.uniform(ka, (n,), dtype=offset.dtype, minval=p.alpha_range[0], maxval=p.alpha_range[1])
     s = _shoulder(p, obs, offset)
     theta = jax.vmap(
         lambda a: kin.arm_inverse_kinematics(obs.base_rotation, s, obs.hand, dims.a, dims.b, a,
                                              reach_fraction=config.reach_fraction, check=False)  # fmt: skip
     )(alpha)
-    theta = theta + config.ik_noise * jr.normal(kn, theta.shape, theta.dtype)
+    theta = theta + config.ik_noise * rng.normal(kn, theta.shape, theta.dtype)
     return jnp.concatenate([theta, jnp.broadcast_to(offset, (n, 3))], axis=-1)
 
 
@@ -240,14 +240,14 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     dtype = state.particles.dtype
     sigma = _sigma(config, dtype, params)
     evaluate = jax.vmap(lambda s: particle_errors(config, dims, rig, p, obs, s))
-    keys = jr.split(key, config.num_runs)
+    keys = rng.split(key, config.num_runs)
     # IK sampling needs the 3-D hand; the distance cue also works with its viewing ray alone
     cue_on = _distance_cue_on(config, obs)
 
     def run(particles, log_w, k, scale, with_ik: bool):
-        k_res, k_noise, k_ik = jr.split(k, 3)
+        k_res, k_noise, k_ik = rng.split(k, 3)
         parts, carried = _resample(config, k_res, particles, log_w)
-        parts = parts + scale * sigma * jr.normal(k_noise, parts.shape, dtype)
+        parts = parts + scale * sigma * rng.normal(k_noise, parts.shape, dtype)
         if with_ik and config.ik_sampling and config.ik_gate == "soft":
             frac = config.ik_fraction if params is None else params.ik_fraction
             ik = _ik_particles(config, dims, p, obs, state.estimate[4:], k_ik, n)
@@ -305,9 +305,9 @@ def init_arm_state(config: TrackerConfig, p: ArmParams, *, key: PRNGKeyArray, dt
     """A broad prior around the hanging arm: the first frames' IK sampling finds the arm
     (automatic initialisation, Section VII)."""
     n = config.num_particles
-    k1, k2 = jr.split(key)
-    ang = jr.normal(k1, (n, 4), dtype) * jnp.array([0.6, 0.6, 0.6, 0.6], dtype)
-    off = jr.uniform(k2, (n, 3), dtype, p.offset_min, p.offset_max) * 0.5
+    k1, k2 = rng.split(key)
+    ang = rng.normal(k1, (n, 4), dtype) * jnp.array([0.6, 0.6, 0.6, 0.6], dtype)
+    off = rng.uniform(k2, (n, 3), dtype, p.offset_min, p.offset_max) * 0.5
     parts = _clamp(config, p, jnp.concatenate([ang, off], -1))
     return ArmState(
         particles=parts,

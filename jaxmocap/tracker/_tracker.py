@@ -6,11 +6,11 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import jax.random as jr
 from jaxtyping import Array, Bool, Float, PRNGKeyArray
 
 import kinematics as kin
 
+from .. import _random as rng
 from ..cameras import StereoRig
 from ._config import FilterParams, TrackerConfig
 from ._filter import ArmInfo, ArmObservation, ArmParams, ArmState, arm_params, arm_step, init_arm_state
@@ -46,7 +46,7 @@ class TrackerState(NamedTuple):
 def init_tracker(config: TrackerConfig, dims: kin.HumanBodyDimensions, *, key: PRNGKeyArray,
                  dtype=jnp.float32) -> TrackerState:  # fmt: skip
     p = arm_params(dims, config)
-    keys = jr.split(key, 2)
+    keys = rng.split(key, 2)
     arms = jax.vmap(lambda pp, k: init_arm_state(config, pp, key=k, dtype=dtype))(p, keys)
     return TrackerState(arms)
 
@@ -59,7 +59,7 @@ def tracker_step(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: Ster
     ``params``: the continuous filter parameters as arrays (to differentiate; default: config).
     """
     p = arm_params(dims, config)
-    keys = jr.split(key, 2)
+    keys = rng.split(key, 2)
 
     seen = obs.head_measured | jnp.any(obs.hands_measured)
 
@@ -82,12 +82,12 @@ def track_arms(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: Stereo
     Returns the final state (to continue a stream chunk by chunk) and per-frame info with
     leading axes (T, 2).
     """
-    k0, k1 = jr.split(key)
+    k0, k1 = rng.split(key)
     if state is None:
         dtype = jnp.result_type(observations.gradients.dtype, observations.head.dtype, dims.a.dtype)
         state = init_tracker(config, dims, key=k0, dtype=dtype)
     t = observations.head.shape[0]
-    keys = jr.split(k1, t)
+    keys = rng.split(k1, t)
 
     def body(st, xs):
         obs, k = xs
