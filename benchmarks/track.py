@@ -2,7 +2,9 @@
 
 Recordings: built-in motions rendered with ``--mismatch mild`` and a cluttered room at 30 Hz (one
 with fast motion, one with a hand passing the face), the same subsampled to 15 Hz, and a static
-pose. Every metric is reported as mean and std over seeds. Ablations switch one technique of paper
+pose. Every metric is reported as mean and std over seeds; a recording's value is the mean over
+``--streams`` runs of the filters with different keys (``stream_std_elbow_mm``: the spread of a
+recording's mean elbow error between those runs, averaged over recordings). Ablations switch one technique of paper
 A off at a time (product fusion, constant noise, static shoulder, no IK sampling); ``paper_exact``
 runs ``TrackerConfig.paper()``, the algorithm as printed where the defaults depart from it.
 
@@ -12,7 +14,7 @@ one compiled program, sharded over one host device per core (``fps_single_sequen
 recording's ``lax.scan`` on one device; ``batch.frames_per_s_1_device``: the batch unsharded).
 ``recovery_frames``: per fault scene of ``benchmarks/faults.py`` (quick set, seed 0).
 
-Usage: python benchmarks/track.py [--quick] [--json PATH] [--plots DIR] [--seeds N]
+Usage: python benchmarks/track.py [--quick] [--json PATH] [--plots DIR] [--seeds N] [--streams K]
 """
 
 from __future__ import annotations
@@ -154,6 +156,11 @@ def _metrics(out, gt_joints, idx=None):
     }, el
 
 
+def _stream_key(seed: int, stream: int):
+    """The filters' key of a recording's ``stream``-th run (stream 0: ``jax.random.key(seed)``)."""
+    return jr.key(seed) if stream == 0 else jr.fold_in(jr.key(seed), stream)
+
+
 def _mean_std(values):
     a = np.asarray(values, dtype=float)
     return {"mean": float(a.mean()), "std": float(a.std())}
@@ -165,16 +172,22 @@ def main(argv=None):
     ap.add_argument("--json", metavar="PATH")
     ap.add_argument("--plots", metavar="DIR")
     ap.add_argument("--seeds", type=int, default=5, help="number of seeds (default 5)")
+    ap.add_argument("--streams", type=int, default=2,
+                    help="random streams of the filters per recording (default 2; each recording's value is their mean)")
     ap.add_argument("--data", metavar="DIR", help="where to render the recordings (default: a temp dir)")
     args = ap.parse_args(argv)
     seeds = args.seeds
+    streams = args.streams
+    if seeds < 1 or streams < 1:
+        ap.error("--seeds and --streams must be >= 1")
     frames = 40 if args.quick else 120
     tmp = pathlib.Path(args.data or tempfile.mkdtemp(prefix="jaxmocap_track_"))
     tmp.mkdir(parents=True, exist_ok=True)
 
-    results: dict = {"frames_per_recording": frames, "seeds": seeds, "motions": list(MOTIONS)}
+    results: dict = {"frames_per_recording": frames, "seeds": seeds, "streams": streams, "motions": list(MOTIONS)}
     per_ablation: dict = {name: {"elbow": [], "hand": [], "init": [], "fail": [], "p95": []} for name in ABLATIONS}
     compile_times, run_rates, ratio_15_30 = [], [], []
+    stream_spread = []  # per recording: std over the filter's random streams of the mean elbow error
     curves = {}
     for motion in MOTIONS:
         for seed in range(seeds):
@@ -183,24 +196,31 @@ def main(argv=None):
             for name, change in ABLATIONS.items():
                 config = TrackerConfig.paper() if change == "paper" else TrackerConfig(**change)
                 model = CaptureModel.create(rec.rig, **colours, config=config)
-                out, cs, rs = _run(model, lefts, rights, jr.key(seed))
-                m, el = _metrics(out, gt)
+                runs = []
+                for stream in range(streams):
+                    key = _stream_key(seed, stream)
+                    out, cs, rs = _run(model, lefts, rights, key)
+                    m, el = _metrics(out, gt)
+                    runs.append(m)
+                    if name == "full":
+                        if cs > 0:
+                            compile_times.append(cs)
+                        run_rates.append(len(lefts) / rs)
+                        out15, _, _ = _run(model, lefts[::2], rights[::2], key)
+                        m15, _ = _metrics(out15, gt, slice(None, None, 2))
+                        ratio_15_30.append(m15["elbow_err_mm_mean"] / max(m["elbow_err_mm_mean"], 1e-9))
+                        if seed == 0 and stream == 0:
+                            curves[motion] = (out, el)
+                            curves[motion + "_15hz"] = (out15, None)
+                    elif seed == 0 and stream == 0:
+                        curves[f"{motion}_{name}"] = (out, el)
+                # a recording's value: the mean over the streams (init_frames: the worst stream)
                 for k, key in (("elbow", "elbow_err_mm_mean"), ("hand", "hand_err_mm_mean"),
-                               ("init", "init_frames"), ("fail", "fail_frac"), ("p95", "elbow_err_mm_p95")):  # fmt: skip
-                    per_ablation[name][k].append(m[key])
+                               ("fail", "fail_frac"), ("p95", "elbow_err_mm_p95")):  # fmt: skip
+                    per_ablation[name][k].append(float(np.mean([r[key] for r in runs])))
+                per_ablation[name]["init"].append(max(r["init_frames"] for r in runs))
                 if name == "full":
-                    if cs > 0:
-                        compile_times.append(cs)
-                    run_rates.append(len(lefts) / rs)
-                    if seed == 0:
-                        curves[motion] = (out, el)
-                    out15, _, _ = _run(model, lefts[::2], rights[::2], jr.key(seed))
-                    m15, _ = _metrics(out15, gt, slice(None, None, 2))
-                    ratio_15_30.append(m15["elbow_err_mm_mean"] / max(m["elbow_err_mm_mean"], 1e-9))
-                    if seed == 0:
-                        curves[motion + "_15hz"] = (out15, None)
-                elif seed == 0:
-                    curves[f"{motion}_{name}"] = (out, el)
+                    stream_spread.append(float(np.std([r["elbow_err_mm_mean"] for r in runs])))
     full = per_ablation["full"]
     results.update({
         "elbow_err_mm_mean": float(np.mean(full["elbow"])),
@@ -212,6 +232,7 @@ def main(argv=None):
         "fps_batch": float(np.mean(run_rates)),
         "compile_s": float(np.mean(compile_times)),
         "over_seeds": {k: _mean_std(v) for k, v in full.items()},
+        "stream_std_elbow_mm": float(np.mean(stream_spread)),
         "ablations": {name: {"elbow_err_mm_mean": _mean_std(v["elbow"]), "hand_err_mm_mean": _mean_std(v["hand"]),
                              "init_frames": _mean_std(v["init"]), "fail_frac": _mean_std(v["fail"])}
                       for name, v in per_ablation.items()},  # fmt: skip
@@ -233,18 +254,22 @@ def main(argv=None):
     el = np.asarray(out.elbows[settle:])
     results["static_elbow_std_mm"] = float(np.linalg.norm(el - el.mean(axis=0), axis=-1).mean() * 1000)
 
-    # online: one frame at a time through the jitted step
+    # online: one frame at a time through the jitted step, called as ``jaxmocap live`` calls it
+    # (camera frames as NumPy arrays, a key folded per frame); three passes over the frames, the
+    # median and 90th percentile of the per-frame times
     step = jax.jit(capture_step)
     state = _capture_init_jit(model, jnp.asarray(lefts[0]), jnp.asarray(rights[0]), key=jr.key(1))
-    state, o = step(model, state, jnp.asarray(lefts[0]), jnp.asarray(rights[0]), key=jr.key(2))
+    state, o = step(model, state, lefts[0], rights[0], key=jr.key(2))
     jax.block_until_ready(o)
     times = []
-    for k in range(1, min(len(lefts), 30)):
-        t0 = time.perf_counter()
-        state, o = step(model, state, jnp.asarray(lefts[k]), jnp.asarray(rights[k]), key=jr.fold_in(jr.key(3), k))
-        jax.block_until_ready(o)
-        times.append(time.perf_counter() - t0)
+    for _ in range(3):
+        for k in range(1, min(len(lefts), 30)):
+            t0 = time.perf_counter()
+            state, o = step(model, state, lefts[k], rights[k], key=jr.fold_in(jr.key(3), k))
+            jax.block_until_ready(o)
+            times.append(time.perf_counter() - t0)
     results["online_ms_per_frame"] = float(np.median(times) * 1000)
+    results["online_ms_per_frame_p90"] = float(np.percentile(times, 90) * 1000)
 
     # batch throughput: every full-config recording of this run through track_many, sharded over
     # one host device per core (the single-sequence scan above is fps_single_sequence)
