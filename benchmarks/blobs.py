@@ -44,6 +44,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from jaxmocap import blobs as jb, images as ji  # noqa: E402
+from benchmarks.images import cv_stages  # noqa: E402
 from jaxmocap._recording import open_recording  # noqa: E402
 
 
@@ -58,28 +59,6 @@ or 16 frames per call every stage streams through main memory and ran 2-3x slowe
 _features = jax.jit(jax.vmap(ji.process_stereo, in_axes=(None, 0, 0)))
 _init = jax.jit(lambda p, o, k: jb.init(p, o, key=k))
 _track = jax.jit(lambda p, f, s, k: jb.track_blobs(p, f, key=k, state=s))
-
-
-def cv_pipeline(img, pipe, kernel):
-    """The pipeline with OpenCV calls (benchmarks/images.py checks that it agrees)."""
-    hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
-    out = []
-    for model in (pipe.skin, pipe.shirt):
-        lo, hi = np.asarray(model.lower), np.asarray(model.upper)
-        if lo[0] <= hi[0]:
-            out.append(cv2.inRange(hsv, tuple(int(v) for v in lo), tuple(int(v) for v in hi)))
-        else:
-            a = cv2.inRange(
-                hsv, (int(lo[0]), int(lo[1]), int(lo[2])), (179, int(hi[1]), int(hi[2]))
-            )
-            b = cv2.inRange(hsv, (0, int(lo[1]), int(lo[2])), (int(hi[0]), int(hi[1]), int(hi[2])))
-            out.append(a | b)
-    fig = cv2.dilate(out[1], kernel)
-    g = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
-    mag = cv2.magnitude(cv2.Sobel(g, cv2.CV_32F, 1, 0), cv2.Sobel(g, cv2.CV_32F, 0, 1))
-    grad = np.minimum(mag * (1.0 / float(pipe.gradient_saturation)), 1.0)
-    grad[fig == 0] = 0.0
-    return out[0], out[1], grad
 
 
 def render(out_dir, motions, frames, mismatch, distractors, seed):
@@ -110,7 +89,7 @@ def run_recording(path, key, timings):
         colours["shirt"], skin=ji.skin_model_from_rgb(colours["skin"])
     )
     params = jb.BlobParams(rec.rig)
-    kernel = np.ones((pipe.dilation, pipe.dilation), np.uint8)
+    cv_pipeline = cv_stages(pipe)["pipeline"]  # the same pipeline in OpenCV calls (images.py checks it)
     features, init, track = _features, _init, _track
     state, infos = None, []
     for first, lefts, rights in rec.iter_chunks(CHUNK):
@@ -129,7 +108,7 @@ def run_recording(path, key, timings):
         t0 = time.perf_counter()
         for t in range(CHUNK):
             for img in (lefts[t], rights[t]):
-                cv_pipeline(img, pipe, kernel)
+                cv_pipeline(img)
         timings["opencv_s"] += time.perf_counter() - t0
         if state is None:
             state = init(params, jax.tree_util.tree_map(lambda x: x[0], feats), key)

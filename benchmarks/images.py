@@ -7,7 +7,8 @@ images, and compared with Table I of paper A (3 GHz single core, 2008):
   skin      RGB->HSV, skin inRange                          (Table I: 4 ms)
   shirt     RGB->HSV, shirt inRange, 9x9 dilation            (Table I: 20 ms)
   edges     RGB->grey, 3x3 Sobel, magnitude, mask, remap     (Table I: 6 ms)
-  pipeline  all of it (HSV shared)                           (sum: 30 ms)
+  pipeline  all of it (HSV shared), plus the Gaussian smoothing  (sum: 30 ms)
+            of the edge map the edge cue reads (edge_blur, edge_gain)
 
 JAX is timed (a) per stereo pair (one jitted call, both cameras vmapped) and (b) batched, vmapped
 over frames, 2 frames per call and all frames (8 or 32) in one call; OpenCV runs its calls frame
@@ -124,6 +125,11 @@ def cv_stages(pipe):
         fig = cv2.dilate(sh, kernel)
         grad = edge_map(img)
         grad[fig == 0] = 0.0
+        gray = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
+        if float(gray.max()) - float(gray.min()) < float(pipe.min_contrast):
+            grad[...] = 0.0  # an image without contrast: no gradients (ImageFeatures.valid)
+        if pipe.edge_blur > 0:  # the smoothed edge map the edge cue reads (ImagePipeline.edge_blur)
+            grad = np.minimum(cv2.GaussianBlur(grad, (0, 0), pipe.edge_blur) * float(pipe.edge_gain), 1.0)
         return sk, sh, grad
 
     return {"skin": skin, "shirt": shirt, "edges": edge_map, "pipeline": pipeline}
