@@ -3,8 +3,8 @@
 The capture chain draws about 12 000 normals a frame (particle diffusion of both arms and the
 three blobs, IK samples) and derives some 20 sub-keys. On XLA:CPU ``jax.random``'s threefry is
 lowered to a rolled loop that copies its state in every round: these draws were about 1 300 of
-the step's small kernels, and an arm step took 3.4-3.5 ms with them against 3.1-3.2 ms with
-these (jaxlib 0.10.2, 2-core x86-64).
+the step's small kernels, and an arm step took 3.4-3.9 ms with them against 3.1-3.4 ms with
+these, timed in turn in one process (jaxlib 0.10.2, 2-core x86-64).
 
 Here a draw is one fused elementwise expression, stored once (:mod:`jaxmocap._materialize`;
 fused into each consumer, the hash would be recomputed in every one of them). The 32-bit word
