@@ -124,10 +124,11 @@ def split(key: PRNGKeyArray, num: int = 2) -> Array:
 
 
 def fold_in(key: PRNGKeyArray, value) -> Array:
-    """A new key from ``key`` and an integer ``value``, as ``jax.random.fold_in``."""
+    """A new key from ``key`` and an integer ``value`` (its 32 bits; negative values wrap), as
+    ``jax.random.fold_in``."""
     data, typed = _key_data(key)
     a, b = _two_words(data)
-    v = _hash(_u32(value) ^ _u32(_FOLD))
+    v = _hash(jnp.asarray(value).astype(jnp.uint32) ^ _u32(_FOLD))
     k = data.shape[0]
     words = _stream(a ^ v, b ^ _u32(_FOLD), jnp.arange(k, dtype=jnp.uint32))
     return _rewrap(key, typed, words)

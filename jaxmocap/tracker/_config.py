@@ -68,9 +68,10 @@ class TrackerConfig(eqx.Module):
     """Hold every particle, not only the IK samples, to the alpha range: in the first run of
     each frame a particle whose elbow lies outside it by more than ``alpha_margin`` loses
     ``alpha_penalty`` in log weight (the elbow mirrored across the shoulder-hand line fits a
-    nearly straight arm as well). False: the paper (the range bounds the IK samples only). Measured on the rendered static pose
-    (elbows bent 0.2 rad): the left elbow 60-90 mm off on the mirror arc for the second half of
-    the sequence without it, 6-30 mm with it; on 6 moving recordings elbow 38.8 vs 38.9 mm."""
+    nearly straight arm as well). False: the paper (the range bounds the IK samples only).
+    Measured on the rendered static pose (elbows bent 0.2 rad): the left elbow 60-90 mm off on
+    the mirror arc for the second half of the sequence without it, 6-30 mm with it; on 6 moving
+    recordings elbow 38.8 vs 38.9 mm."""
     alpha_margin: float = eqx.field(static=True, default=0.3)
     """Radians beyond the alpha range before the prior applies."""
     alpha_penalty: float = eqx.field(static=True, default=10.0)

@@ -69,6 +69,8 @@ def test_keys_keep_their_kind_and_fold_in_differs_from_split():
     folds = np.stack([np.asarray(jr.key_data(rng.fold_in(k, i))) for i in range(5)])
     assert len({tuple(row) for row in folds}) == 5
     assert not any((folds[i] == data[i]).all() for i in range(5))
+    # negative values wrap to their 32 bits instead of failing the conversion
+    np.testing.assert_array_equal(jr.key_data(rng.fold_in(k, -1)), jr.key_data(rng.fold_in(k, jnp.uint32(2**32 - 1))))
     # other key implementations (more key words) work too
     kr = jr.key(7, impl="rbg")
     assert jr.key_impl(rng.split(kr, 2)) == jr.key_impl(kr)
