@@ -29,7 +29,8 @@ calibrated rig). Per frame, for every blob (vmapped) and particle (vmapped):
    skin region and picks the hand up when it leaves it) for up to ``max_coast`` frames, moved
    along its left-camera ray to the prediction's range (depth is unobservable there); it is
    reported ``ray_only``: the arm tracker can use the ray. The head under a hand is still
-   tracked but not reported as measured.
+   tracked but not reported as measured; an unmeasured head is reported where it was last
+   measured (it is the arm models' root, and it hardly moves).
 5. **Refinement**: (the skin masks may first be closed, ``closing``.) In each image the
    estimate's projection is moved by ``mean_shift_iterations`` mean-shift steps to the
    centroid of the skin pixels inside a disc of radius ``k_w r`` (for the head cut
@@ -64,8 +65,8 @@ the two best hand-sized candidates within reach of it (a head comes with hands, 
 patch on the wall seldom does); the person's left hand is the one on the camera's right (+x):
 the person is assumed to face the camera in the first frame.
 
-Positions reported while a blob is not measured are predictions and must not be used as
-measurements (the arm tracker drops its distance cue for them).
+Positions reported while a blob is not measured (a hand's prediction, the head's last
+measurement) must not be used as measurements (the arm tracker drops its distance cue for them).
 """
 
 from typing import NamedTuple
@@ -418,8 +419,8 @@ class BlobState(NamedTuple):
     ambiguous: Bool[Array, " 3"]
     """Whether the hand overlapped another blob in the images in the last frame."""
     head_reported: Float[Array, "3"]
-    """The head position last reported as measured: what :class:`BlobInfo` reports while a
-    hand covers the face."""
+    """The head position last reported as measured: what :class:`BlobInfo` reports while the
+    head is not measured (a hand covers the face, or the head is lost)."""
 
 
 class BlobInfo(NamedTuple):
@@ -427,7 +428,8 @@ class BlobInfo(NamedTuple):
 
     position: Float[Array, "3 3"]
     """Head, left hand, right hand centre (m, rig world frame). When ``measured`` is False this
-    is the filter's prediction and must not be used as a measurement."""
+    is, for a hand, the filter's prediction, and for the head its last measured position
+    (``BlobState.head_reported``); neither must be used as a measurement."""
     confidence: Float[Array, " 3"]
     """``min_c clip(q_c, 0, 1)`` at the position, in [0, 1]."""
     measured: Bool[Array, " 3"]
@@ -1131,11 +1133,13 @@ def step(
     lost = jnp.where(seeded, params.reacquire_after - 1, lost).astype(jnp.int32)
 
     # a covered head's filter follows the merged face-and-hand skin (measured: 85-143 mm off
-    # while a hand passed the face); the head itself hardly moves, and it is the root of both
-    # arm models: report it where it was last seen uncovered
+    # while a hand passed the face), and an unmeasured one coasts on its velocity, which for a
+    # still head is the frame-to-frame noise of its depth (measured: 50-60 mm off within three
+    # frames of losing it). The head itself hardly moves, and it is the root of both arm
+    # models: while it is not measured it is reported where it was last seen uncovered
     head_seen = reported[HEAD] & ~seeded[HEAD]
     head_reported = jnp.where(head_seen | seeded[HEAD], position[HEAD], state.head_reported)
-    out_position = position.at[HEAD].set(jnp.where(covered[HEAD], state.head_reported, position[HEAD]))
+    out_position = position.at[HEAD].set(head_reported)
     pix = jnp.stack(
         [project(cam, out_position).pixels for cam in (params.rig.left, params.rig.right)], axis=1
     )

@@ -223,6 +223,19 @@ def test_hidden_hand_is_flagged_within_two_frames():
     assert np.all(hidden[1:])
 
 
+def test_unmeasured_head_is_reported_where_it_was_last_measured():
+    # the head (the arm models' root) vanishes for 6 frames: its filter coasts, but the head
+    # is reported where it was last measured, not where its velocity would carry it
+    seq = [(POSE, (not (6 <= t < 12), True, True)) for t in range(T_SEQ)]
+    _, info = track(seq)
+    meas, pos = np.asarray(info.measured), np.asarray(info.position)
+    assert np.all(meas[:6, 0]) and not np.any(meas[6:12, 0]), meas[:, 0]
+    for t in range(6, 12):
+        np.testing.assert_array_equal(pos[t, 0], pos[5, 0])
+    # when it returns it is found again (re-seeded at a detection, then measured)
+    assert np.all(meas[-5:, 0]) and errors_mm(info, POSE)[-1, 0] < 15.0
+
+
 def test_hand_out_of_view_is_flagged():
     T = T_SEQ
 
