@@ -1136,9 +1136,11 @@ def step(
     # while a hand passed the face), and an unmeasured one coasts on its velocity, which for a
     # still head is the frame-to-frame noise of its depth (measured: 50-60 mm off within three
     # frames of losing it). The head itself hardly moves, and it is the root of both arm
-    # models: while it is not measured it is reported where it was last seen uncovered
+    # models: while it is not measured it is reported where it was last seen uncovered. A
+    # re-seeded head is not reported before it is measured: while a hand was at the face the
+    # seed took the merged skin (measured: 51 mm below the head, then held there for 9 frames)
     head_seen = reported[HEAD] & ~seeded[HEAD]
-    head_reported = jnp.where(head_seen | seeded[HEAD], position[HEAD], state.head_reported)
+    head_reported = jnp.where(head_seen, position[HEAD], state.head_reported)
     out_position = position.at[HEAD].set(head_reported)
     pix = jnp.stack(
         [project(cam, out_position).pixels for cam in (params.rig.left, params.rig.right)], axis=1
