@@ -5,8 +5,9 @@ with fast motion, one with a hand passing the face), the same subsampled to 15 H
 pose. Every metric is reported as mean and std over seeds; a recording's value is the mean over
 ``--streams`` runs of the filters with different keys (``stream_std_elbow_mm``: the spread of a
 recording's mean elbow error between those runs, averaged over recordings). Ablations switch one technique of paper
-A off at a time (product fusion, constant noise, static shoulder, no IK sampling); ``paper_exact``
-runs ``TrackerConfig.paper()``, the algorithm as printed where the defaults depart from it.
+A off at a time (product fusion, constant noise, static shoulder, no IK sampling), and this
+project's shoulder-height search (``no_shoulder_search``); ``paper_exact`` runs
+``TrackerConfig.paper()``, the algorithm as printed where the defaults depart from it.
 
 Timing: block_until_ready on every call, compile time reported apart from run time.
 ``fps_batch``: all full-configuration recordings of the run through ``jaxmocap.track_many`` in
@@ -53,6 +54,7 @@ ABLATIONS = {
     "constant_noise": {"noise": "constant"},
     "static_shoulder": {"shoulder": "static"},
     "no_ik_sampling": {"ik_sampling": False},
+    "no_shoulder_search": {"shoulder_search": 0},  # the IK samples take the previous offset
     "paper_exact": "paper",  # TrackerConfig.paper(): the algorithm as printed
 }
 

@@ -97,6 +97,33 @@ class TrackerConfig(eqx.Module):
     """Noise scale per annealing run (Deutscher et al. 2000: shrinking search each layer)."""
     ik_noise: float = eqx.field(static=True, default=0.02)
     """Small angle noise (rad) added to IK-sampled particles."""
+    shoulder_search: int = eqx.field(static=True, default=9)
+    """Candidate heights of the shoulders (vertical offsets within ``shoulder_search_range``) of
+    the shoulder-height search; 0: off (the paper: the IK samples take the previous estimate's
+    offset). Each frame, for each candidate, both arms are solved through their measured hands
+    at ``shoulder_search_alphas`` elbow angles and the best edge error kept; the running mean
+    of these profiles, weighted by how far the upper arms are raised, places the shoulders of
+    the IK samples and (``shoulder_search_sigma``) holds all particles near that height
+    (``jaxmocap.tracker._filter.shoulder_frame_profile``). The edges alone do not hold the
+    height: the elbow swings in depth to make up for it. Measured on 60 rendered mild-mismatch
+    recordings (wave, fast circle, crossing arms, seeds 0-9, 2 keys each, 40 frames): elbow
+    30.3 vs 34.9 mm mean, worst automatic start 2 vs 40 frames, fail 3.9 vs 4.4 %; 17
+    candidates x 16 angles gave 29.6 mm at 2.5 times the search's cost (+1.0 vs +2.5 ms a frame
+    for both arms, one core)."""
+    shoulder_search_range: float = eqx.field(static=True, default=0.04)
+    """The candidate heights span this far (m) above and below the body model's shoulder
+    (within the offset cuboid)."""
+    shoulder_search_alphas: int = eqx.field(static=True, default=12)
+    """Elbow angles (alpha over the arm's range) tried per candidate height."""
+    shoulder_search_memory: float = eqx.field(static=True, default=0.9)
+    """Weight of the previous frames in the running profile (0.9: about 10 frames with a raised
+    upper arm)."""
+    shoulder_search_sigma: float = eqx.field(static=True, default=0.01)
+    """> 0: in the first run of a frame every particle's log weight loses
+    ``0.5 ((o_y - y*) / sigma)^2``, y* the search's height (the edge cue alone prefers no height
+    strongly enough to keep particles there: 0.02 in edge error is a weight ratio of 0.8);
+    0: only the IK samples take y*. Measured as above: 0.005 / 0.01 / 0.02 m gave elbow 30.8 /
+    30.3 / 30.3 mm; without it (each arm's own profile, not gated) 44.9 mm."""
     estimate: str = eqx.field(static=True, default="mode")
     """'mode': weighted mean of the particles near the best one (elbow within mode_radius);
     'mean': weighted mean of all particles."""
@@ -155,6 +182,16 @@ class TrackerConfig(eqx.Module):
             raise ValueError(
                 f"TrackerConfig.ambiguous_hand must be one of {AMBIGUOUS_HANDS}, got {self.ambiguous_hand!r}"
             )
+        if self.shoulder_search == 1 or self.shoulder_search < 0:
+            raise ValueError(f"TrackerConfig.shoulder_search must be 0 (off) or >= 2, got {self.shoulder_search}")
+        if self.shoulder_search and (self.shoulder_search_alphas < 1 or not self.shoulder_search_range > 0
+                                     or not 0.0 <= self.shoulder_search_memory < 1.0
+                                     or self.shoulder_search_sigma < 0):  # fmt: skip
+            raise ValueError(
+                "TrackerConfig: the shoulder search needs shoulder_search_alphas >= 1, shoulder_search_range > 0, "
+                f"0 <= shoulder_search_memory < 1 and shoulder_search_sigma >= 0; got {self.shoulder_search_alphas}, "
+                f"{self.shoulder_search_range}, {self.shoulder_search_memory}, {self.shoulder_search_sigma}"
+            )
         if self.fusion_softness < 0:
             raise ValueError(f"TrackerConfig.fusion_softness must be >= 0, got {self.fusion_softness}")
 
@@ -162,10 +199,10 @@ class TrackerConfig(eqx.Module):
     def paper(cls, **changes) -> "TrackerConfig":
         """The algorithm as printed in Azad et al. (2008), where this configuration's defaults
         depart from it: the 0.95 reach clamp, the alpha range bounding the IK samples only, the
-        weighted mean of all particles as the estimate, and no use of a hand known only by its
-        viewing ray. ``changes`` override fields as in the constructor."""
+        weighted mean of all particles as the estimate, no use of a hand known only by its
+        viewing ray, and no shoulder-height search. ``changes`` override fields as in the constructor."""
         paper = {"reach_fraction": kin.REACH_FRACTION, "alpha_prior": False, "estimate": "mean",
-                 "ambiguous_hand": "ignore"}  # fmt: skip
+                 "ambiguous_hand": "ignore", "shoulder_search": 0}  # fmt: skip
         return cls(**{**paper, **changes})
 
     @property

@@ -156,7 +156,8 @@ def _clamp(config: TrackerConfig, p: ArmParams, s: Array) -> Array:
 def _ik_particles(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation, offset: Array,
                   key: PRNGKeyArray, n: int) -> Array:  # fmt: skip
     """Section VII: ``n`` particles from Algorithm 2 with the measured hand, the shoulder from
-    the previous offset, and alpha uniform in the arm's range."""
+    ``offset`` (the previous estimate's, its height from the shoulder search where that is on),
+    and alpha uniform in the arm's range."""
     ka, kn = rng.split(key)
     alpha = rng.uniform(ka, (n,), dtype=offset.dtype, minval=p.alpha_range[0], maxval=p.alpha_range[1])
     s = _shoulder(p, obs, offset)
@@ -190,6 +191,87 @@ def _outside_alpha_range(config: TrackerConfig, dims, p: ArmParams, obs: ArmObse
     centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     off_centre = jnp.abs(jnp.mod(al - centre + jnp.pi, 2.0 * jnp.pi) - jnp.pi)
     return off_centre > half + config.alpha_margin
+
+
+def _shoulder_heights(config: TrackerConfig, p: ArmParams) -> Float[Array, " K"]:
+    """The candidate vertical shoulder offsets of the search: within ``shoulder_search_range``
+    of the body model's shoulder, inside the cuboid."""
+    r = config.shoulder_search_range
+    lo, hi = jnp.maximum(p.offset_min[1], -r), jnp.minimum(p.offset_max[1], r)
+    return jnp.linspace(lo, hi, config.shoulder_search)
+
+
+def initial_shoulder_profile(config: TrackerConfig, p: ArmParams, dtype=jnp.float32) -> Float[Array, " K"]:
+    """The shoulder-height profile before any frame: a shallow bowl around offset 0 (the body
+    model's shoulder), so that the search starts there until frames with evidence outweigh it
+    (0.001 at the range's ends; one informative frame's profile differs by a few hundredths
+    between candidates). ``p``: one arm's constants."""
+    if config.shoulder_search == 0:
+        return jnp.zeros((0,), dtype)
+    y = _shoulder_heights(config, p)
+    return (1e-3 * (y / config.shoulder_search_range) ** 2).astype(dtype)
+
+
+def shoulder_frame_profile(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, obs: ArmObservation,
+                           estimate: Float[Array, " 7"]) -> tuple[Float[Array, " K"], Float[Array, ""]]:  # fmt: skip
+    """One frame's evidence on the height of this arm's shoulder: per candidate vertical offset,
+    the edge error of the best arm through the measured hand; and the frame's weight.
+
+    With the hand pinned by the distance cue, a shoulder placed too low or too high is made up
+    for by swinging the elbow in depth, which the stereo edges hardly see: the particles' offsets
+    random-walk, and a head measured 10 mm low put the elbows 50-70 mm off in depth for whole
+    sequences. A raised upper arm, though, stands out against the background along its whole
+    length, and its lines fit only at the right height. For each candidate height the arm is
+    solved through the measured hand (Algorithm 2) at ``shoulder_search_alphas`` elbow angles
+    and the best edge error kept. The weight is ``sin^2`` of the previous estimate's upper-arm
+    elevation (0 without a measured hand): a hanging upper arm lies along the torso, of the same
+    shirt colour, where there is no edge, so a lower shoulder, which shortens that stretch,
+    always scores better.
+    """
+    heights = _shoulder_heights(config, p)
+    alphas = jnp.linspace(p.alpha_range[0], p.alpha_range[1], config.shoulder_search_alphas)
+    base = estimate[4:]
+
+    def best_edge_error(y):
+        offset = base.at[1].set(y.astype(base.dtype))
+        shoulder = _shoulder(p, obs, offset)
+
+        def at(al):
+            theta = kin.arm_inverse_kinematics(obs.base_rotation, shoulder, obs.hand, dims.a, dims.b, al,
+                                               reach_fraction=config.reach_fraction, check=False)  # fmt: skip
+            return particle_errors(config, dims, rig, p, obs, jnp.concatenate([theta, offset]))[0]
+
+        return jnp.min(jax.vmap(at)(alphas))
+
+    profile = jax.vmap(best_edge_error)(heights)
+    shoulder, elbow, _ = arm_points(dims, p, obs, estimate)
+    upper = elbow - shoulder
+    down = obs.base_rotation[:, 1]  # body +y: downwards
+    cos_el = jnp.dot(upper, down) / jnp.maximum(kin.safe_norm(upper), 1e-9)
+    weight = jnp.clip(1.0 - cos_el**2, 0.0, 1.0)
+    use = jnp.asarray(obs.hand_measured) & jnp.asarray(obs.person_seen) & ~jnp.asarray(obs.hand_ray_only)
+    return profile, jnp.where(use, weight, 0.0)
+
+
+def update_shoulder_profile(config: TrackerConfig, profile: Float[Array, " K"], frame_profiles: Float[Array, "A K"],
+                            weights: Float[Array, " A"]) -> Float[Array, " K"]:  # fmt: skip
+    """The running profile after one frame: both arms' evidence (the head-to-shoulder height is
+    one person's, so a raised arm informs the hanging one), moved toward by
+    ``(1 - shoulder_search_memory)`` times the largest weight."""
+    total = jnp.sum(weights)
+    mean = jnp.sum(weights[:, None] * frame_profiles, axis=0) / jnp.maximum(total, 1e-9)
+    rate = (1.0 - config.shoulder_search_memory) * jnp.max(weights)
+    return jnp.where(total > 0, profile + rate * (mean - profile), profile)
+
+
+def shoulder_height(config: TrackerConfig, p: ArmParams, profile: Float[Array, " K"]) -> Float[Array, ""]:
+    """The profile's minimum, refined by a parabola through it and its neighbours."""
+    heights = _shoulder_heights(config, p)
+    k = jnp.argmin(profile)
+    lo, mid, hi = profile[jnp.maximum(k - 1, 0)], profile[k], profile[jnp.minimum(k + 1, heights.shape[0] - 1)]
+    curv = lo - 2.0 * mid + hi
+    step = jnp.where(curv > 0, 0.5 * (lo - hi) / jnp.where(curv > 0, curv, 1.0), 0.0)
+    return heights[k] + jnp.clip(step, -0.5, 0.5) * (heights[1] - heights[0])
 
 
 def _sigma(config: TrackerConfig, dtype, params: FilterParams | None = None) -> Array:
@@ -230,11 +312,14 @@ def _resample(config: TrackerConfig, key: PRNGKeyArray, particles: Array, log_w:
 
 
 def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: ArmState,
-             obs: ArmObservation, *, key: PRNGKeyArray,
-             params: FilterParams | None = None) -> tuple[ArmState, ArmInfo]:  # fmt: skip
+             obs: ArmObservation, *, key: PRNGKeyArray, params: FilterParams | None = None,
+             shoulder_y: Float[Array, ""] | None = None) -> tuple[ArmState, ArmInfo]:  # fmt: skip
     """One frame of one arm's annealed particle filter.
 
-    ``params`` gives the continuous parameters as (traceable) arrays; by default the config's.
+    ``params`` gives the continuous parameters as arrays (traceable); by default the config's.
+    ``shoulder_y``: the vertical shoulder offset of the IK samples (and of the first run's prior,
+    ``TrackerConfig.shoulder_search_sigma``) from the shoulder-height search; None: the
+    previous estimate's.
     """
     n = config.num_particles
     dtype = state.particles.dtype
@@ -243,6 +328,10 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     keys = rng.split(key, config.num_runs)
     # IK sampling needs the 3-D hand; the distance cue also works with its viewing ray alone
     cue_on = _distance_cue_on(config, obs)
+    searched = shoulder_y is not None and config.shoulder == "adaptive"
+    ik_offset = state.estimate[4:]
+    if searched:
+        ik_offset = ik_offset.at[1].set(jnp.asarray(shoulder_y, ik_offset.dtype))
 
     def run(particles, log_w, k, scale, with_ik: bool):
         k_res, k_noise, k_ik = rng.split(k, 3)
@@ -250,17 +339,21 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
         parts = parts + scale * sigma * rng.normal(k_noise, parts.shape, dtype)
         if with_ik and config.ik_sampling and config.ik_gate == "soft":
             frac = config.ik_fraction if params is None else params.ik_fraction
-            ik = _ik_particles(config, dims, p, obs, state.estimate[4:], k_ik, n)
+            ik = _ik_particles(config, dims, p, obs, ik_offset, k_ik, n)
             gate = jax.nn.sigmoid(4.0 * (frac * n - jnp.arange(n, dtype=dtype) - 0.5))
             gate = jnp.where(obs.hand_measured, gate, 0.0)[:, None]
             parts = gate * ik + (1.0 - gate) * parts
         elif with_ik and config.num_ik_particles > 0:
             n_ik = config.num_ik_particles
-            ik = _ik_particles(config, dims, p, obs, state.estimate[4:], k_ik, n_ik)
+            ik = _ik_particles(config, dims, p, obs, ik_offset, k_ik, n_ik)
             parts = jnp.where(obs.hand_measured, parts.at[:n_ik].set(ik), parts)
         parts = _clamp(config, p, parts)
         e_g, e_d = evaluate(parts)
         log_w, _, _ = fuse(e_g, e_d, state.e_d_prev, config, cue_on, params)
+        if with_ik and searched and config.shoulder_search_sigma > 0:
+            # every particle, not only the IK samples, is held near the profile's height
+            dy = (parts[:, 5] - ik_offset[1]) / config.shoulder_search_sigma
+            log_w = log_w - 0.5 * jnp.where(obs.hand_measured, dy * dy, 0.0)
         if with_ik and config.alpha_prior:
             # in the first run only: the three annealing runs after it diffuse too little to
             # reach the mirror arc, and the prior's own kinematics must not fuse with the

@@ -13,7 +13,8 @@ import kinematics as kin
 from .. import _random as rng
 from ..cameras import StereoRig
 from ._config import FilterParams, TrackerConfig
-from ._filter import ArmInfo, ArmObservation, ArmParams, ArmState, arm_params, arm_step, init_arm_state
+from ._filter import (ArmInfo, ArmObservation, ArmParams, ArmState, arm_params, arm_step, init_arm_state,
+                      initial_shoulder_profile, shoulder_frame_profile, shoulder_height, update_shoulder_profile)
 
 
 class FrameObservation(NamedTuple):
@@ -41,6 +42,9 @@ class FrameObservation(NamedTuple):
 class TrackerState(NamedTuple):
     arms: ArmState
     """Both arms' filter states, stacked (left, right)."""
+    shoulder_profile: Float[Array, " K"] | None = None
+    """The shoulder-height search's running profile (``TrackerConfig.shoulder_search``; shape
+    (0,) without it; None in a state built by hand: started afresh)."""
 
 
 def init_tracker(config: TrackerConfig, dims: kin.HumanBodyDimensions, *, key: PRNGKeyArray,
@@ -48,7 +52,7 @@ def init_tracker(config: TrackerConfig, dims: kin.HumanBodyDimensions, *, key: P
     p = arm_params(dims, config)
     keys = rng.split(key, 2)
     arms = jax.vmap(lambda pp, k: init_arm_state(config, pp, key=k, dtype=dtype))(p, keys)
-    return TrackerState(arms)
+    return TrackerState(arms, initial_shoulder_profile(config, jax.tree.map(lambda x: x[0], p), dtype))
 
 
 def tracker_step(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: StereoRig,
@@ -65,12 +69,27 @@ def tracker_step(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: Ster
 
     ray_only = jnp.zeros((2,), bool) if obs.hands_ray_only is None else obs.hands_ray_only
 
+    def observation(hand, measured, ray):
+        return ArmObservation(obs.gradients, obs.head, hand, measured, obs.base_rotation, seen, ray)
+
+    profile, height = state.shoulder_profile, None
+    if config.shoulder_search > 0 and config.shoulder == "adaptive":
+        p0 = jax.tree.map(lambda x: x[0], p)  # the candidate heights are the same for both arms
+        if profile is None:
+            profile = initial_shoulder_profile(config, p0, state.arms.particles.dtype)
+        frame, weight = jax.vmap(
+            lambda pp, est, hand, measured, ray: shoulder_frame_profile(
+                config, dims, rig, pp, observation(hand, measured, ray), est)
+        )(p, state.arms.estimate, obs.hands, obs.hands_measured, ray_only)  # fmt: skip
+        profile = update_shoulder_profile(config, profile, frame, weight)
+        height = shoulder_height(config, p0, profile)
+
     def one(pp: ArmParams, st: ArmState, hand, measured, ray, k):
-        o = ArmObservation(obs.gradients, obs.head, hand, measured, obs.base_rotation, seen, ray)
-        return arm_step(config, dims, rig, pp, st, o, key=k, params=params)
+        return arm_step(config, dims, rig, pp, st, observation(hand, measured, ray), key=k, params=params,
+                        shoulder_y=height)  # fmt: skip
 
     arms, info = jax.vmap(one)(p, state.arms, obs.hands, obs.hands_measured, ray_only, keys)
-    return TrackerState(arms), info
+    return TrackerState(arms, profile), info
 
 
 def track_arms(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: StereoRig,

@@ -24,7 +24,8 @@ from jaxmocap.tracker import (
     systematic_resample,
     track_arms,
 )
-from jaxmocap.tracker._filter import ArmState
+from jaxmocap.tracker._filter import (ArmState, initial_shoulder_profile, shoulder_frame_profile, shoulder_height,
+                                      update_shoulder_profile)
 from tests.helpers import ideal_edge_maps as _model_gradients, tracker_test_pose as _pose
 
 
@@ -345,3 +346,83 @@ def test_alpha_prior_marks_elbows_off_the_human_arc():
         outside = np.asarray(_outside_alpha_range(cfg, dims, p, obs, new.particles))
         np.testing.assert_allclose(np.asarray(new.log_weights), np.asarray(plain) - prior * cfg.alpha_penalty * outside,
                                    rtol=1e-6, atol=1e-5)  # fmt: skip
+
+
+def _raised_left_arm_pose(shoulder_y, left_arm=(0.0, 0.0, -1.4, -0.4)):
+    """The test pose with the left upper arm raised sideways (nearly horizontal) and the left
+    shoulder ``shoulder_y`` (m) off the body model's height."""
+    pose = _pose()
+    return kin.UpperBodyPose(pose.head, pose.base_euler, jnp.asarray(left_arm, jnp.float32), pose.right_arm,
+                             jnp.array([0.0, shoulder_y, 0.0]), pose.right_shoulder_offset)  # fmt: skip
+
+
+def test_shoulder_search_finds_the_height_of_a_raised_arm():
+    rig = armar_head_rig()
+    dims = kin.HumanBodyDimensions.from_height(1.75)
+    p = jax.tree_util.tree_map(lambda x: x[0], arm_params(dims, CFG))
+    profile_of = jax.jit(lambda g, o, est: shoulder_frame_profile(CFG, dims, rig, p, o, est))
+    for truth_y in (-0.025, 0.015):
+        pose = _raised_left_arm_pose(truth_y)
+        grads, pts = _model_gradients(rig, dims, pose)
+        # the estimate's angles are the truth's, its height the body model's
+        est = jnp.concatenate([pose.left_arm, jnp.zeros(3)])
+        profile, weight = profile_of(grads, _arm_obs(grads, pts, 0), est)
+        heights = np.linspace(-CFG.shoulder_search_range, CFG.shoulder_search_range, CFG.shoulder_search)
+        assert abs(heights[int(np.argmin(profile))] - truth_y) <= 0.5 * (heights[1] - heights[0]) + 1e-6, profile
+        # the profile's minimum is sharp (a V more than a parabola): refined within a step
+        assert abs(float(shoulder_height(CFG, p, profile)) - truth_y) < heights[1] - heights[0]
+        assert float(weight) > 0.9  # a raised upper arm counts fully
+    # a hanging upper arm hardly counts, an unmeasured hand not at all
+    pose = _raised_left_arm_pose(0.0, left_arm=(0.0, 0.0, 0.0, -0.3))
+    grads, pts = _model_gradients(rig, dims, pose)
+    est = jnp.concatenate([pose.left_arm, jnp.zeros(3)])
+    assert float(profile_of(grads, _arm_obs(grads, pts, 0), est)[1]) < 0.01
+    assert float(profile_of(grads, _arm_obs(grads, pts, 0, measured=False), est)[1]) == 0.0
+
+
+def test_shoulder_profile_update_and_refinement():
+    cfg = TrackerConfig(shoulder_search=9, shoulder_search_memory=0.8)
+    p = jax.tree_util.tree_map(lambda x: x[0], arm_params(kin.HumanBodyDimensions.from_height(1.75), cfg))
+    heights = np.linspace(-cfg.shoulder_search_range, cfg.shoulder_search_range, 9)
+    # the parabola through the minimum and its neighbours is exact for a quadratic profile
+    for y0 in (-0.013, 0.0, 0.021):
+        q = jnp.asarray((heights - y0) ** 2)
+        np.testing.assert_allclose(float(shoulder_height(cfg, p, q)), y0, atol=1e-6)
+    # the initial profile's minimum is the body model's shoulder
+    assert float(shoulder_height(cfg, p, initial_shoulder_profile(cfg, p))) == pytest.approx(0.0, abs=1e-9)
+    # the update moves toward the weighted mean of the arms' profiles at (1 - memory) max(w)
+    rng = np.random.default_rng(0)
+    prev, frames = rng.random(9), rng.random((2, 9))
+    w = np.array([0.3, 0.6])
+    expected = prev + 0.2 * 0.6 * ((w[:, None] * frames).sum(0) / w.sum() - prev)
+    np.testing.assert_allclose(update_shoulder_profile(cfg, jnp.asarray(prev), jnp.asarray(frames), jnp.asarray(w)),
+                               expected, rtol=1e-6)  # fmt: skip
+    # no evidence (both weights 0): unchanged
+    np.testing.assert_array_equal(update_shoulder_profile(cfg, jnp.asarray(prev), jnp.asarray(frames), jnp.zeros(2)),
+                                  prev)  # fmt: skip
+    with pytest.raises(ValueError, match="shoulder_search must be 0"):
+        TrackerConfig(shoulder_search=1)
+    with pytest.raises(ValueError, match="shoulder_search_memory"):
+        TrackerConfig(shoulder_search_memory=1.0)
+
+
+def test_shoulder_search_places_the_shoulder_the_edges_alone_do_not():
+    # a shoulder 25 mm above the body model's, the left upper arm raised and moving; ideal edges
+    rig = armar_head_rig()
+    dims = kin.HumanBodyDimensions.from_height(1.75)
+    frames = []
+    for t in range(14):
+        ph = t / 14 * np.pi
+        pose = _raised_left_arm_pose(-0.025, left_arm=(0.0, 0.3 * np.sin(ph), -1.3 + 0.3 * np.sin(ph), -0.6))
+        frames.append((pose, *_model_gradients(rig, dims, pose)))
+    grads = jnp.stack([f[1] for f in frames])
+    pts = jnp.stack([f[2] for f in frames])
+    obs = FrameObservation(grads, pts[:, 0], pts[:, jnp.array([3, 6])], jnp.ones((14, 2), bool),
+                           jnp.broadcast_to(jnp.eye(3), (14, 3, 3)), jnp.ones(14, bool))  # fmt: skip
+    cfg = TrackerConfig(num_particles=100)
+    state, info = jax.jit(lambda o, k: track_arms(cfg, dims, rig, o, key=k))(obs, jr.key(0))
+    offset_y = np.asarray(info.estimate[:, 0, 5])
+    assert np.all(np.abs(offset_y[-5:] + 0.025) < 0.01), offset_y
+    elbow_err = np.linalg.norm(np.asarray(info.elbow[:, 0]) - np.asarray(pts[:, 2]), axis=-1)
+    assert np.median(elbow_err[-5:]) < 0.03, elbow_err
+    assert state.shoulder_profile.shape == (cfg.shoulder_search,)
