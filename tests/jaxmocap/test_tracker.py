@@ -426,3 +426,7 @@ def test_shoulder_search_places_the_shoulder_the_edges_alone_do_not():
     elbow_err = np.linalg.norm(np.asarray(info.elbow[:, 0]) - np.asarray(pts[:, 2]), axis=-1)
     assert np.median(elbow_err[-5:]) < 0.03, elbow_err
     assert state.shoulder_profile.shape == (cfg.shoulder_search,)
+    # a state without the profile (built by hand) continues with a fresh one
+    more, _ = jax.jit(lambda o, s, k: track_arms(cfg, dims, rig, o, key=k, state=s))(
+        obs, state._replace(shoulder_profile=None), jr.key(1))  # fmt: skip
+    assert more.shoulder_profile.shape == (cfg.shoulder_search,)
