@@ -224,21 +224,29 @@ def test_tracker_step_has_no_host_callback():
     assert "callback" not in text
 
 
+def _ideal_sequence(rig, dims, poses):
+    """Observations of a sequence of poses on ideal edge maps (head and hands measured), and the
+    model points per frame."""
+    frames = [_model_gradients(rig, dims, pose) for pose in poses]
+    grads = jnp.stack([f[0] for f in frames])
+    pts = jnp.stack([f[1] for f in frames])
+    t = len(poses)
+    obs = FrameObservation(grads, pts[:, 0], pts[:, jnp.array([3, 6])], jnp.ones((t, 2), bool),
+                           jnp.broadcast_to(jnp.eye(3), (t, 3, 3)), jnp.ones(t, bool))  # fmt: skip
+    return obs, pts
+
+
 def test_tracking_recovers_angles_on_ideal_edges():
     rig = armar_head_rig()
     dims = kin.HumanBodyDimensions.from_height(1.75)
-    frames = []
+    poses = []
     for t in range(12):
         ph = t / 12 * np.pi
         pose = _pose()
-        pose = kin.UpperBodyPose(pose.head, pose.base_euler, pose.left_arm.at[0].add(0.3 * np.sin(ph)),
-                                 pose.right_arm.at[3].add(-0.3 * np.sin(ph)), pose.left_shoulder_offset,
-                                 pose.right_shoulder_offset)  # fmt: skip
-        frames.append((pose, *_model_gradients(rig, dims, pose)))
-    grads = jnp.stack([f[1] for f in frames])
-    pts = jnp.stack([f[2] for f in frames])
-    obs = FrameObservation(grads, pts[:, 0], pts[:, jnp.array([3, 6])], jnp.ones((12, 2), bool),
-                           jnp.broadcast_to(jnp.eye(3), (12, 3, 3)), jnp.ones(12, bool))  # fmt: skip
+        poses.append(kin.UpperBodyPose(pose.head, pose.base_euler, pose.left_arm.at[0].add(0.3 * np.sin(ph)),
+                                       pose.right_arm.at[3].add(-0.3 * np.sin(ph)), pose.left_shoulder_offset,
+                                       pose.right_shoulder_offset))  # fmt: skip
+    obs, pts = _ideal_sequence(rig, dims, poses)
     cfg = TrackerConfig(num_particles=100)
     _, info = jax.jit(lambda o, k: track_arms(cfg, dims, rig, o, key=k))(obs, jr.key(0))
     elbow_err = np.linalg.norm(np.asarray(info.elbow) - np.asarray(pts[:, jnp.array([2, 5])]), axis=-1)
@@ -410,15 +418,9 @@ def test_shoulder_search_places_the_shoulder_the_edges_alone_do_not():
     # a shoulder 25 mm above the body model's, the left upper arm raised and moving; ideal edges
     rig = armar_head_rig()
     dims = kin.HumanBodyDimensions.from_height(1.75)
-    frames = []
-    for t in range(14):
-        ph = t / 14 * np.pi
-        pose = _raised_left_arm_pose(-0.025, left_arm=(0.0, 0.3 * np.sin(ph), -1.3 + 0.3 * np.sin(ph), -0.6))
-        frames.append((pose, *_model_gradients(rig, dims, pose)))
-    grads = jnp.stack([f[1] for f in frames])
-    pts = jnp.stack([f[2] for f in frames])
-    obs = FrameObservation(grads, pts[:, 0], pts[:, jnp.array([3, 6])], jnp.ones((14, 2), bool),
-                           jnp.broadcast_to(jnp.eye(3), (14, 3, 3)), jnp.ones(14, bool))  # fmt: skip
+    phases = np.sin(np.arange(14) / 14 * np.pi)
+    obs, pts = _ideal_sequence(rig, dims, [
+        _raised_left_arm_pose(-0.025, left_arm=(0.0, 0.3 * q, -1.3 + 0.3 * q, -0.6)) for q in phases])  # fmt: skip
     cfg = TrackerConfig(num_particles=100)
     state, info = jax.jit(lambda o, k: track_arms(cfg, dims, rig, o, key=k))(obs, jr.key(0))
     offset_y = np.asarray(info.estimate[:, 0, 5])
