@@ -107,9 +107,9 @@ class TrackerConfig(eqx.Module):
     (``jaxmocap.tracker._filter.shoulder_frame_profile``). The edges alone do not hold the
     height: the elbow swings in depth to make up for it. Measured on 60 rendered mild-mismatch
     recordings (wave, fast circle, crossing arms, seeds 0-9, 2 keys each, 40 frames): elbow
-    30.3 vs 34.9 mm mean, worst automatic start 2 vs 40 frames, fail 3.9 vs 4.4 %; 17
+    30.5 vs 34.9 mm mean, worst automatic start 2 vs 40 frames, fail 4.3 vs 4.4 %; 17
     candidates x 16 angles gave 29.6 mm at 2.5 times the search's cost (+1.0 vs +2.5 ms a frame
-    for both arms, one core)."""
+    for both arms, one core), 9 x 8 31.9 mm."""
     shoulder_search_range: float = eqx.field(static=True, default=0.04)
     """The candidate heights span this far (m) above and below the body model's shoulder
     (within the offset cuboid)."""
@@ -122,8 +122,8 @@ class TrackerConfig(eqx.Module):
     """> 0: in the first run of a frame every particle's log weight loses
     ``0.5 ((o_y - y*) / sigma)^2``, y* the search's height (the edge cue alone prefers no height
     strongly enough to keep particles there: 0.02 in edge error is a weight ratio of 0.8);
-    0: only the IK samples take y*. Measured as above: 0.005 / 0.01 / 0.02 m gave elbow 30.8 /
-    30.3 / 30.3 mm; without it (each arm's own profile, not gated) 44.9 mm."""
+    0: only the IK samples take y*. Measured as above: 0 / 0.005 / 0.01 / 0.02 m gave elbow
+    31.4 / 30.8 / 30.3 / 30.3 mm."""
     estimate: str = eqx.field(static=True, default="mode")
     """'mode': weighted mean of the particles near the best one (elbow within mode_radius);
     'mean': weighted mean of all particles."""
