@@ -7,8 +7,9 @@ person's left and right, :data:`BLOB_NAMES`). Each blob ``b`` has a metric radiu
 particle filter over its 3-D centre ``X`` in the rig's world frame (the left camera frame for a
 calibrated rig). Per frame, for every blob (vmapped) and particle (vmapped):
 
-1. **Prediction**: ``X <- X + v_b dt + N(0, sigma_b^2 g^2)``, with ``v_b`` the blob's smoothed
-   velocity and ``g = min(1 + growth * lost_b, g_max)`` widening the search while it is lost.
+1. **Prediction**: ``X <- X + v_b dt + N(0, (sigma_b g + k |v_b| dt)^2)``, with ``v_b`` the
+   blob's smoothed velocity, ``g = min(1 + growth * lost_b, g_max)`` widening the search while
+   it is lost and ``k`` (``speed_diffusion``) while it moves fast.
 2. **Likelihood**: in each camera ``c`` the particle projects to ``(u, v)`` with radius
    ``r = f_x R_b / Z``. With summed-area tables (:mod:`._boxes`, O(1) per box) the skin fraction
    ``f_in`` of the square of half-side ``k_in r`` and the fraction ``f_ring`` of the frame
@@ -78,6 +79,8 @@ import numpy as np
 from jax import lax
 from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 
+import kinematics as kin
+
 from .. import _random as rng
 from .._materialize import materialize
 from .._resampling import systematic_resample
@@ -112,6 +115,16 @@ class BlobParams(eqx.Module):
     """Per-frame standard deviation of the prediction noise per blob (m)."""
     lost_growth: Float[Array, ""]
     """Growth of the noise per lost frame (``g = 1 + growth * lost``)."""
+    speed_diffusion: Float[Array, ""]
+    """Prediction noise per unit of the predicted step: each blob's standard deviation is
+    ``g diffusion + speed_diffusion |v| dt`` (an ambiguous hand, which coasts: ``g diffusion``).
+    A constant-velocity prediction errs in proportion to the step (a hand on a curve, slowing
+    down), so a fast hand needs a wider search. Measured on the arm tracker's quick set (wave,
+    fast circle, crossing arms, seeds 0-4, 2 filter keys, 40 frames) at 30 Hz and subsampled to
+    15 Hz, 0 / 0.45 / 0.6 / 0.8: hands measured at 15 Hz 85.8 / 89.0 / 89.3 / 91.0 %, elbow
+    at 15 Hz 36.5 / 31.8 / 31.7 / 30.8 mm, at 30 Hz 27.2 / 26.3 / 26.7 / 30.7 mm (frames with
+    elbow > 100 mm 2.2 / 1.7 / 1.7 / 3.1 %); in the fast circle at 15 Hz (hands moving up to
+    0.28 m a frame) the right hand was lost for 3-6 frames per turn without it."""
     max_growth: Float[Array, ""]
     """Upper bound ``g_max`` of the noise factor."""
     sharpness: Float[Array, ""]
@@ -230,6 +243,7 @@ class BlobParams(eqx.Module):
         hand_radius: float = 0.044,
         diffusion: tuple[float, float, float] = (0.012, 0.02, 0.02),
         lost_growth: float = 0.5,
+        speed_diffusion: float = 0.6,
         max_growth: float = 3.0,
         sharpness: float = 20.0,
         inner_scale: float = 0.75,
@@ -326,7 +340,8 @@ class BlobParams(eqx.Module):
             if isinstance(value, bool) or int(value) != value or value < lo:
                 raise ValueError(f"{name} must be an integer >= {lo}; got {value!r}")
         fractions = (
-            ("lost_growth", lost_growth), ("velocity_smoothing", velocity_smoothing),
+            ("lost_growth", lost_growth), ("speed_diffusion", speed_diffusion),
+            ("velocity_smoothing", velocity_smoothing),
             ("velocity_decay", velocity_decay), ("measured_threshold", measured_threshold),
             ("coast_decay", coast_decay), ("overlap", overlap), ("max_surround", max_surround),
             ("entry_threshold", entry_threshold),
@@ -334,7 +349,7 @@ class BlobParams(eqx.Module):
         for name, value in fractions:
             if not isinstance(value, jax.core.Tracer):
                 v = float(value)
-                if not (np.isfinite(v) and v >= 0 and (name == "lost_growth" or v <= 1)):
+                if not (np.isfinite(v) and v >= 0 and (name in ("lost_growth", "speed_diffusion") or v <= 1)):
                     raise ValueError(
                         f"{name} must be a finite number in the allowed range; got {value!r}"
                     )
@@ -342,6 +357,7 @@ class BlobParams(eqx.Module):
         self.radius = jnp.asarray([head_radius, hand_radius, hand_radius], dtype=dtype)
         self.diffusion = jnp.asarray(d, dtype=dtype)
         self.lost_growth = _scalar(lost_growth, dtype)
+        self.speed_diffusion = _scalar(speed_diffusion, dtype)
         self.max_growth = _scalar(max_growth, dtype)
         self.sharpness = _scalar(sharpness, dtype)
         self.inner_scale = _scalar(inner_scale, dtype)
@@ -990,7 +1006,13 @@ def step(
 
     # 1. prediction
     growth = jnp.minimum(1.0 + params.lost_growth * state.lost, params.max_growth)
-    sigma = params.diffusion * growth  # (3,)
+    # a constant-velocity prediction errs in proportion to the step; an ambiguous hand's
+    # velocity is not observed (it coasts), so its cloud does not widen with it. The step is
+    # taken in 0.1 mm steps: the velocity may differ in its last bit between a batched and a
+    # single program, and the noise must not carry that into the cloud
+    step_len = jnp.round(kin.safe_norm(state.velocity * params.dt) * 1e4) * 1e-4
+    step_len = jnp.where(state.ambiguous, 0.0, step_len)
+    sigma = params.diffusion * growth + params.speed_diffusion * step_len  # (3,)
     noise = rng.normal(k_noise, state.particles.shape, dtype=state.particles.dtype)
     pred_parts = state.particles + (state.velocity * params.dt)[:, None, :]
     pred_parts = pred_parts + sigma[:, None, None] * noise

@@ -206,6 +206,33 @@ def test_moving_hands_are_tracked():
     assert err[:, 0].max() < 18.0
 
 
+def test_a_hand_speeding_up_on_a_curve_stays_measured():
+    # the right hand runs twice round a 0.2 m circle, speeding up to 0.22 m a frame: a
+    # constant-velocity prediction misses a curving hand by a share of its step, which the
+    # search must cover (BlobParams.speed_diffusion)
+    def pose(s):
+        p = POSE.copy()
+        a = 2.0 * np.pi * 2.0 * s * s
+        p[2] += [0.2 * (np.cos(a) - 1.0), 0.2 * np.sin(a), 0.0]
+        return p
+
+    seq = _moving(T_SEQ, pose)
+    truth = [c for c, _ in seq]
+    step = np.linalg.norm(np.diff(np.array(truth)[:, 2], axis=0), axis=-1)
+    assert step.max() > 0.2
+    feats = features(seq)
+    for speed, all_measured in ((PARAMS.speed_diffusion, True), (0.0, False)):
+        params = jb.BlobParams(RIG, speed_diffusion=float(speed))
+        _, info = _track_from(params, feats, _init(params, first(feats), jax.random.key(1000)), jax.random.key(0))
+        meas = np.asarray(info.measured)[:, 2]
+        if all_measured:
+            assert np.all(meas), meas
+            err = errors_mm(info, truth)[:, 2]
+            assert err.mean() < 8.0 and err.max() < 25.0, err
+        else:  # without the step-proportional search the hand is lost once it is fast
+            assert meas[:12].all() and (~meas[12:]).sum() >= 4, meas
+
+
 def test_hidden_hand_is_flagged_within_two_frames():
     seq = []
     for t in range(T_SEQ):
