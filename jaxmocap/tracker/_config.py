@@ -89,6 +89,22 @@ class TrackerConfig(eqx.Module):
     upper arm meets a torso of the same shirt colour): with 0.02 the offsets random-walked to the
     cuboid's faces (shoulders 4-7 cm off, the hanging arm then bent to reach the hand); 0.005 gave
     elbow 58 vs 74 mm mean and 0.5 vs 15 init frames on 6 rendered mild-mismatch recordings."""
+    still_noise: float = eqx.field(static=True, default=0.03)
+    """> 0: while the measured hand is near where the previous estimate put it (stillness
+    ``1 - d / still_noise``, 0 beyond), the adaptive noise counts the edge error from that
+    stillness times the arm's lowest recent edge error (``still_noise_rise``), not from 0.
+    In front of low-contrast clutter an arm's best edge error stays high (0.25-0.30 on the
+    rendered static pose) and, proportional to it, the noise random-walks a still arm in a flat
+    likelihood; more particles did not help (500: elbow angle std 0.033 vs 0.037 rad). 0: the
+    paper's noise, proportional to the edge error. Measured (m): on the rendered static pose, 2
+    keys, std of the angles after 10 frames, 0 / 0.03 / 0.05: [0.022, 0.027, 0.005, 0.037] /
+    [0.014, 0.021, 0.003, 0.021] / [0.010, 0.023, 0.003, 0.016] rad; on the quick set (wave,
+    fast circle, crossing arms, seeds 0-4, 2 keys) elbow 26.7 / 25.2 / 27.2 mm at 30 Hz, 31.7 /
+    30.9 / 31.7 mm at 15 Hz, frames > 100 mm 1.7 / 1.2 / 1.7 % at 30 Hz; the edge error's
+    floor always counted (no stillness): static [0.012, 0.016, 0.002, 0.015], but 28.7 mm at
+    30 Hz and 36.4 mm at 15 Hz."""
+    still_noise_rise: float = eqx.field(static=True, default=0.02)
+    """Largest rise of the edge-error floor per frame (it follows the error down at once)."""
     noise_floor: float = eqx.field(static=True, default=0.05)
     """Adaptive noise never goes below this fraction of the full noise."""
     constant_noise_scale: float = eqx.field(static=True, default=0.5)
@@ -192,6 +208,9 @@ class TrackerConfig(eqx.Module):
                 f"0 <= shoulder_search_memory < 1 and shoulder_search_sigma >= 0; got {self.shoulder_search_alphas}, "
                 f"{self.shoulder_search_range}, {self.shoulder_search_memory}, {self.shoulder_search_sigma}"
             )
+        if self.still_noise < 0 or self.still_noise_rise < 0:
+            raise ValueError(f"TrackerConfig.still_noise and still_noise_rise must be >= 0, got {self.still_noise}, "
+                             f"{self.still_noise_rise}")
         if self.fusion_softness < 0:
             raise ValueError(f"TrackerConfig.fusion_softness must be >= 0, got {self.fusion_softness}")
 
@@ -200,9 +219,9 @@ class TrackerConfig(eqx.Module):
         """The algorithm as printed in Azad et al. (2008), where this configuration's defaults
         depart from it: the 0.95 reach clamp, the alpha range bounding the IK samples only, the
         weighted mean of all particles as the estimate, no use of a hand known only by its
-        viewing ray, and no shoulder-height search. ``changes`` override fields as in the constructor."""
+        viewing ray, no shoulder-height search and noise proportional to the edge error alone. ``changes`` override fields as in the constructor."""
         paper = {"reach_fraction": kin.REACH_FRACTION, "alpha_prior": False, "estimate": "mean",
-                 "ambiguous_hand": "ignore", "shoulder_search": 0}  # fmt: skip
+                 "ambiguous_hand": "ignore", "shoulder_search": 0, "still_noise": 0.0}  # fmt: skip
         return cls(**{**paper, **changes})
 
     @property

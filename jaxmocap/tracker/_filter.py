@@ -51,6 +51,9 @@ class ArmState(NamedTuple):
     """Squared distance error (m^2) of the previous estimate (Algorithm 1 step 4)."""
     e_g_prev: Float[Array, ""]
     """Edge error of the previous estimate (drives the adaptive noise)."""
+    e_g_floor: Float[Array, ""] | None = None
+    """Lower envelope of the estimate's edge error over the frames (``TrackerConfig.still_noise``);
+    None in a state built by hand: 0."""
 
 
 class ArmObservation(NamedTuple):
@@ -134,14 +137,29 @@ def _distance_cue_on(config: TrackerConfig, obs: ArmObservation) -> Array:
     return on | jnp.asarray(obs.hand_ray_only) if config.ambiguous_hand == "ray" else on
 
 
-def _noise_scale(config: TrackerConfig, e_g_prev: Array, run: int) -> Array:
+def _noise_scale(config: TrackerConfig, e_g_prev: Array, run: int, e_g_floor: Array | None = None,
+                 still: Array | None = None) -> Array:  # fmt: skip
     """Noise multiplier of annealing run ``run``: anneal[run] times the arm's edge error
-    (adaptive, Section V; floored) or a constant."""
+    (adaptive, Section V; floored) or a constant. With ``e_g_floor`` and ``still`` (in [0, 1]),
+    the edge error counts from ``still`` times that floor (``TrackerConfig.still_noise``)."""
     if config.noise == "adaptive":
-        level = jnp.clip(e_g_prev, config.noise_floor, 1.0)
+        e = e_g_prev if e_g_floor is None or still is None else e_g_prev - still * e_g_floor
+        level = jnp.clip(e, config.noise_floor, 1.0)
     else:
         level = jnp.asarray(config.constant_noise_scale, e_g_prev.dtype)
     return config.anneal[run] * level
+
+
+def edge_error_floor(config: TrackerConfig, floor_prev: Array, e_g: Array) -> Array:
+    """The running lower envelope of an arm's edge error: it follows the error down at once and
+    up by at most ``still_noise_rise`` a frame."""
+    return jnp.minimum(e_g, floor_prev + config.still_noise_rise)
+
+
+def stillness(config: TrackerConfig, moved: Array, hand_measured: Array) -> Array:
+    """How still the arm is, in [0, 1]: 1 when the measured hand is where the previous estimate
+    put it, 0 from ``still_noise`` metres away on (and without a measured hand)."""
+    return jnp.where(hand_measured, jnp.clip(1.0 - moved / config.still_noise, 0.0, 1.0), 0.0)
 
 
 def _clamp(config: TrackerConfig, p: ArmParams, s: Array) -> Array:
@@ -361,7 +379,13 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
             log_w = log_w - config.alpha_penalty * _outside_alpha_range(config, dims, p, obs, parts)
         return parts, log_w + carried
 
-    level = _noise_scale(config, state.e_g_prev, 0) / config.anneal[0]
+    floor_prev = jnp.zeros((), dtype) if state.e_g_floor is None else state.e_g_floor
+    if config.still_noise > 0 and config.noise == "adaptive":
+        moved = kin.safe_norm(obs.hand - arm_points(dims, p, obs, state.estimate)[2])
+        still = stillness(config, moved, jnp.asarray(obs.hand_measured))
+        level = _noise_scale(config, state.e_g_prev, 0, floor_prev, still) / config.anneal[0]
+    else:
+        level = _noise_scale(config, state.e_g_prev, 0) / config.anneal[0]
     anneal = jnp.asarray(config.anneal[: config.num_runs], dtype)
     # run 1 mixes in the IK samples; runs 2.. are identical in structure, so they go through a
     # scan (one copy of the likelihood in the compiled program instead of num_runs)
@@ -376,14 +400,15 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     estimate = _clamp(config, p, _mode_mean(config, dims, p, obs, particles, log_w))
     e_g_est, e_d_est = particle_errors(config, dims, rig, p, obs, estimate)  # for the next frame
     e_d_est = jnp.where(cue_on, e_d_est, state.e_d_prev)
-    new_state = ArmState(particles, log_w, estimate, e_d_est, e_g_est)
+    new_state = ArmState(particles, log_w, estimate, e_d_est, e_g_est, edge_error_floor(config, floor_prev, e_g_est))
     # nobody in view: with neither the head (the model's root) nor a hand measured the edge cue
     # alone fits the arm to the background's edges (measured: output jumps of up to 1.2 m a frame
     # while the person was out of view), so the filter holds its particles and estimate until it
     # sees them again, with the errors of a fresh start (init_arm_state): the widest noise when
     # the person returns, in whatever posture (held at the old errors the right arm of the
     # leave_view scene stayed 80-190 mm off for 15 frames after the return)
-    held = state._replace(e_d_prev=jnp.asarray(config.t_d**2, dtype), e_g_prev=jnp.asarray(1.0, dtype))
+    held = state._replace(e_d_prev=jnp.asarray(config.t_d**2, dtype), e_g_prev=jnp.asarray(1.0, dtype),
+                          e_g_floor=jnp.zeros((), dtype))
     seen = jnp.asarray(obs.person_seen)
     new_state = jax.tree.map(lambda new, old: jnp.where(seen, new, old), new_state, held)
     estimate, e_g_est = new_state.estimate, new_state.e_g_prev
@@ -408,4 +433,5 @@ def init_arm_state(config: TrackerConfig, p: ArmParams, *, key: PRNGKeyArray, dt
         estimate=jnp.zeros((DOF,), dtype),
         e_d_prev=jnp.asarray(config.t_d**2, dtype),
         e_g_prev=jnp.asarray(1.0, dtype),
+        e_g_floor=jnp.zeros((), dtype),
     )

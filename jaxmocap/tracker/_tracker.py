@@ -105,9 +105,11 @@ def track_arms(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: Stereo
     if state is None:
         dtype = jnp.result_type(observations.gradients.dtype, observations.head.dtype, dims.a.dtype)
         state = init_tracker(config, dims, key=k0, dtype=dtype)
-    elif state.shoulder_profile is None:  # a state built by hand: the scan's carry needs the profile
+    if state.shoulder_profile is None:  # a state built by hand: the scan's carry needs the profile
         p0 = jax.tree.map(lambda x: x[0], arm_params(dims, config))
         state = state._replace(shoulder_profile=initial_shoulder_profile(config, p0, state.arms.particles.dtype))
+    if state.arms.e_g_floor is None:  # likewise the edge-error floor
+        state = state._replace(arms=state.arms._replace(e_g_floor=jnp.zeros_like(state.arms.e_g_prev)))
     t = observations.head.shape[0]
     keys = rng.split(k1, t)
 

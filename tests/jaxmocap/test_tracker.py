@@ -168,6 +168,48 @@ def test_step_with_all_particles_at_truth_keeps_it():
     assert float(info.edge_error) < 0.4
 
 
+def test_still_noise_counts_the_edge_error_from_its_floor():
+    from jaxmocap.tracker._filter import _noise_scale, edge_error_floor, stillness
+
+    cfg = TrackerConfig()
+    # the pieces against their formulas
+    for e, floor, still, run in ((0.3, 0.28, 1.0, 0), (0.3, 0.28, 0.5, 1), (0.3, 0.0, 1.0, 2), (0.9, 0.1, 1.0, 3)):
+        ref = cfg.anneal[run] * np.clip(e - still * floor, cfg.noise_floor, 1.0)
+        np.testing.assert_allclose(_noise_scale(cfg, jnp.asarray(e), run, jnp.asarray(floor), jnp.asarray(still)), ref,
+                                   rtol=1e-6)  # fmt: skip
+    np.testing.assert_allclose(_noise_scale(cfg, jnp.asarray(0.3), 0), 0.3, rtol=1e-6)  # the paper's
+    floor = jnp.asarray(0.0)
+    for e, want in ((0.3, 0.02), (0.3, 0.04), (0.01, 0.01), (0.5, 0.03)):  # up by the rise, down at once
+        floor = edge_error_floor(cfg, floor, jnp.asarray(e))
+        np.testing.assert_allclose(floor, want, rtol=1e-6)
+    for moved, measured, want in ((0.0, True, 1.0), (0.015, True, 0.5), (0.05, True, 0.0), (0.0, False, 0.0)):
+        np.testing.assert_allclose(stillness(cfg, jnp.asarray(moved), jnp.asarray(measured)), want, atol=1e-6)
+    # in the filter: all particles at the truth, one run without IK samples, so the particles'
+    # spread is the first run's noise; the estimate's hand is the measured hand (still = 1)
+    n = 4000
+    one = TrackerConfig(num_particles=n, num_runs=1, ik_sampling=False, alpha_prior=False, shoulder_search=0)
+    rig, dims, pose, grads, pts, p = _left_arm_setup(one)
+    truth = jnp.concatenate([pose.left_arm, pose.left_shoulder_offset])
+    obs = _arm_obs(grads, pts, 0)
+    spread = {}
+    paper_noise = TrackerConfig(num_particles=n, num_runs=1, ik_sampling=False, alpha_prior=False, shoulder_search=0,
+                                still_noise=0.0)  # fmt: skip
+    moved_hand = pts[3] + jnp.array([0.05, 0.0, 0.0])
+    for name, cfg_, floor, hand in (("floor", one, 0.28, pts[3]), ("no floor", one, 0.0, pts[3]),
+                                    ("moving", one, 0.28, moved_hand), ("paper", paper_noise, 0.28, pts[3])):
+        st = ArmState(jnp.broadcast_to(truth, (n, 7)), jnp.zeros(n), truth, jnp.asarray(1e-4), jnp.asarray(0.3),
+                      jnp.asarray(floor))  # fmt: skip
+        new, _ = arm_step(cfg_, dims, rig, p, st, obs._replace(hand=hand), key=jr.key(4))
+        spread[name] = float(jnp.std(new.particles[:, 1]))  # theta2: no clamp near the truth
+    np.testing.assert_allclose(spread["floor"], one.angle_noise * max(0.3 - 0.28, one.noise_floor), rtol=0.05)
+    for name in ("no floor", "moving", "paper"):  # the paper's noise: proportional to the edge error
+        np.testing.assert_allclose(spread[name], one.angle_noise * 0.3, rtol=0.05)
+    # the floor follows the estimate's edge error; the paper's configuration turns it off
+    assert TrackerConfig.paper().still_noise == 0.0
+    with pytest.raises(ValueError, match="still_noise"):
+        TrackerConfig(still_noise=-0.01)
+
+
 def test_filter_holds_while_nobody_is_seen():
     """Neither head nor hand measured: state and estimate are kept bit for bit (the edges alone
     would fit the background); seen again, the filter moves on."""
