@@ -1,5 +1,6 @@
 """Shared test configuration: float64 everywhere (precision tests compare to 1e-9), explicit keys."""
 
+import gc
 import os
 import pathlib
 import tempfile
@@ -46,3 +47,28 @@ def shared_data():
     if not SHARED_DATA.is_dir():
         pytest.skip(f"shared data not found at {SHARED_DATA}")
     return SHARED_DATA
+
+
+RELEASE_ABOVE_BYTES = 3 << 30
+"""A test worker's resident memory above which its compiled programs are dropped (see below)."""
+
+
+def _resident_bytes() -> int:
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):  # not Linux: never release
+        return 0
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _release_compiled_programs():
+    """After a test module, drop JAX's in-memory caches of traced and compiled programs once the
+    worker holds more than RELEASE_ABOVE_BYTES: a pytest-xdist worker otherwise keeps every
+    program of the modules it ran (6 GB a worker by the end of the suite here, 13 GB for the run).
+    Dropping them after every module halved that and made the suite 45 % slower (recompiling
+    programs too quick to compile for the persistent cache above), hence the threshold."""
+    yield
+    if _resident_bytes() > RELEASE_ABOVE_BYTES:
+        jax.clear_caches()
+        gc.collect()

@@ -92,7 +92,12 @@ def tracked(tmp_path_factory):
     # the same through the list interface (padded with each sequence's last frame): same program
     _, lefts, rights = _scene()
     listed = track_many(model, [lefts, lefts[:3], lefts[:3]], [rights, rights[:3], rights[:3]], key=keys)
-    stdout, stderr = proc.communicate(timeout=1800)
+    try:
+        stdout, stderr = proc.communicate(timeout=600)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        stdout, stderr = proc.communicate()
+        pytest.fail(f"the two-device subprocess did not finish in 600 s; its stderr:\n{stderr[-3000:]}")
     assert proc.returncode == 0, stderr[-3000:]
     info = json.loads(stdout.strip().splitlines()[-1])
     return {"out": out, "listed": listed, "sharded": dict(np.load(out_path)), "info": info}
