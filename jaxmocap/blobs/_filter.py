@@ -604,6 +604,32 @@ def _bilinear(img: Array, x: Array, y: Array) -> Array:
     return (a * (1 - fx) + b_ * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
 
 
+def _with_central_differences(img: Array) -> Float[Array, "H W 3"]:
+    """The image, its central difference along x and along y, per pixel (edges repeated):
+    bilinear interpolation is linear, so sampling these at a point gives the image and the
+    central differences of its interpolation there (exactly, away from the border), with one
+    set of indices and weights instead of five."""
+    t = img.astype(jnp.float32)
+    px = jnp.pad(t, ((0, 0), (1, 1)), mode="edge")
+    py = jnp.pad(t, ((1, 1), (0, 0)), mode="edge")
+    return jnp.stack([t, 0.5 * (px[:, 2:] - px[:, :-2]), 0.5 * (py[2:] - py[:-2])], axis=-1)
+
+
+def _bilinear_channels(img: Float[Array, "H W K"], x: Array, y: Array) -> Float[Array, "... K"]:
+    """:func:`_bilinear` of every channel of ``img`` at once (one gather of K values a corner)."""
+    H, W = img.shape[:2]
+    x = jnp.clip(x, 0.0, W - 1.0)
+    y = jnp.clip(y, 0.0, H - 1.0)
+    x0 = jnp.clip(jnp.floor(x).astype(jnp.int32), 0, W - 2)
+    y0 = jnp.clip(jnp.floor(y).astype(jnp.int32), 0, H - 2)
+    fx = (x - x0.astype(x.dtype))[..., None]
+    fy = (y - y0.astype(y.dtype))[..., None]
+    t = img.astype(x.dtype)
+    a, b_ = t[y0, x0], t[y0, x0 + 1]
+    c, d = t[y0 + 1, x0], t[y0 + 1, x0 + 1]
+    return (a * (1 - fx) + b_ * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
+
+
 def _inverse3(A: Array) -> Array:
     """Inverse of a 3x3 matrix by its adjugate: the match's normal matrices are symmetric
     and damped (never singular), and a LAPACK call per Gauss-Newton step and hand costs more
@@ -659,14 +685,14 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers, samples):
     ul = jnp.broadcast_to(uu, w.shape)
     vl = jnp.broadcast_to(vv, w.shape)
     i_l = _bilinear(gray[0], ul, vl)
-    img_r = gray[1]
+    # the right image with its central differences, stored once (not recomputed per sample)
+    img_r = materialize(_with_central_differences(gray[1]))
 
     def gn(_, carry):
         t, beta = carry
         x, y = ul + t[0], vl + t[1]
-        i_r = _bilinear(img_r, x, y)
-        gx = 0.5 * (_bilinear(img_r, x + 1.0, y) - _bilinear(img_r, x - 1.0, y))
-        gy = 0.5 * (_bilinear(img_r, x, y + 1.0) - _bilinear(img_r, x, y - 1.0))
+        sampled = _bilinear_channels(img_r, x, y)
+        i_r, gx, gy = sampled[..., 0], sampled[..., 1], sampled[..., 2]
         res = i_r + beta - i_l
         jac = jnp.stack([gx, gy, jnp.ones_like(gx)], -1)  # (G, G, 3)
         A = jnp.einsum("ij,ijk,ijl->kl", w, jac, jac) + 1e-3 * jnp.eye(3, dtype=dtype)
@@ -684,14 +710,13 @@ def _match(params, gray, skin, X, b, all_pix, all_r, claimers, samples):
     X_front = X - params.surface_depth * (2.0 / 3.0) * params.radius[b] * ray
     t0 = project(cam_r, X_front).pixels - c_l
     t, beta = lax.fori_loop(0, params.match_iterations, gn, (t0, jnp.zeros((), dtype)))
-    x, y = ul + t[0], vl + t[1]
-    gx = 0.5 * (_bilinear(img_r, x + 1.0, y) - _bilinear(img_r, x - 1.0, y))
-    gy = 0.5 * (_bilinear(img_r, x, y + 1.0) - _bilinear(img_r, x, y - 1.0))
+    sampled = _bilinear_channels(img_r, ul + t[0], vl + t[1])
+    i_r, gx, gy = sampled[..., 0], sampled[..., 1], sampled[..., 2]
     info = w * (gx * gx + gy * gy)
     n = jnp.sum(w)
     # standard deviation of the matched translation from the residuals (Gauss-Newton
     # covariance sigma^2 A^-1): a window without shading (flat colour) gives a large one
-    res = _bilinear(img_r, x, y) + beta - i_l
+    res = i_r + beta - i_l
     sigma2 = jnp.sum(w * res * res) / jnp.maximum(n - 3.0, 1.0)
     jac = jnp.stack([gx, gy, jnp.ones_like(gx)], -1)
     A = jnp.einsum("ij,ijk,ijl->kl", w, jac, jac) + 1e-3 * jnp.eye(3, dtype=dtype)

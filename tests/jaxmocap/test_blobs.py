@@ -122,6 +122,30 @@ def test_box_counts_equal_brute_force_sums():
     assert c == pytest.approx(0.5 * (a + b))
 
 
+def test_match_samples_image_and_central_differences_as_five_lookups():
+    # the grey-level match samples the right image and its central differences through one
+    # packed lookup; reference: bilinear interpolation (cv2.remap) of the image at x, x +- 1, y +- 1
+    from jaxmocap.blobs._filter import _bilinear_channels, _with_central_differences
+
+    rng = np.random.default_rng(3)
+    img = rng.integers(0, 256, (40, 52), dtype=np.uint8)
+    x = rng.uniform(1.0, 50.0, 200).astype(np.float32)  # interior: x +- 1 stays in the image
+    y = rng.uniform(1.0, 38.0, 200).astype(np.float32)
+
+    def remap(dx, dy):
+        f = img.astype(np.float32)
+        return cv2.remap(f, (x + dx)[None], (y + dy)[None], cv2.INTER_LINEAR)[0]
+
+    got = np.asarray(_bilinear_channels(_with_central_differences(jnp.asarray(img)), jnp.asarray(x), jnp.asarray(y)))
+    np.testing.assert_allclose(got[:, 0], remap(0, 0), atol=1e-3)  # float32 rounding: 7e-5 here
+    np.testing.assert_allclose(got[:, 1], 0.5 * (remap(1, 0) - remap(-1, 0)), atol=1e-3)
+    np.testing.assert_allclose(got[:, 2], 0.5 * (remap(0, 1) - remap(0, -1)), atol=1e-3)
+    # at and beyond the border: clamped, finite
+    edge = _bilinear_channels(_with_central_differences(jnp.asarray(img)), jnp.array([-3.0, 51.0]), jnp.array([0.0, 45.0]))
+    assert np.all(np.isfinite(np.asarray(edge)))
+    np.testing.assert_allclose(np.asarray(edge)[0, 0], img[0, 0])
+
+
 def test_systematic_resampling_counts():
     """Systematic resampling gives particle i floor(N w_i) or ceil(N w_i) copies."""
     rng = np.random.default_rng(1)
