@@ -9,7 +9,9 @@ calibrated rig). Per frame, for every blob (vmapped) and particle (vmapped):
 
 1. **Prediction**: ``X <- X + v_b dt + N(0, (sigma_b g + k |v_b| dt)^2)``, with ``v_b`` the
    blob's smoothed velocity, ``g = min(1 + growth * lost_b, g_max)`` widening the search while
-   it is lost and ``k`` (``speed_diffusion``) while it moves fast.
+   it is lost and ``k`` (``speed_diffusion``) while it moves fast; along the blob's viewing
+   ray the standard deviation is ``sigma_b g + a k |v_b| dt`` (``a``:
+   ``speed_diffusion_along_ray``).
 2. **Likelihood**: in each camera ``c`` the particle projects to ``(u, v)`` with radius
    ``r = f_x R_b / Z``. With summed-area tables (:mod:`._boxes`, O(1) per box) the skin fraction
    ``f_in`` of the square of half-side ``k_in r`` and the fraction ``f_ring`` of the frame
@@ -84,7 +86,7 @@ import kinematics as kin
 from .. import _random as rng
 from .._materialize import materialize
 from .._resampling import systematic_resample
-from ..cameras import StereoRig, camera_center, project, triangulate
+from ..cameras import Camera, StereoRig, camera_center, project, triangulate
 from ..images import ImageFeatures, dilate
 from ._boxes import box_count, cell_integral
 from ._detect import BlobCandidates, match_stereo, skin_peaks
@@ -124,7 +126,23 @@ class BlobParams(eqx.Module):
     15 Hz, 0 / 0.45 / 0.6 / 0.8: hands measured at 15 Hz 85.8 / 89.0 / 89.3 / 91.0 %, elbow
     at 15 Hz 36.5 / 31.8 / 31.7 / 30.8 mm, at 30 Hz 27.2 / 26.3 / 26.7 / 30.7 mm (frames with
     elbow > 100 mm 2.2 / 1.7 / 1.7 / 3.1 %); in the fast circle at 15 Hz (hands moving up to
-    0.28 m a frame) the right hand was lost for 3-6 frames per turn without it."""
+    0.28 m a frame) the right hand was lost for 3-6 frames per turn without it. Those were
+    isotropic; with the noise across the viewing ray only (``speed_diffusion_along_ray`` 0)
+    0.8 is the default, see there."""
+    speed_diffusion_along_ray: Float[Array, ""]
+    """The share of the ``speed_diffusion`` noise that a blob's cloud gets along its viewing
+    ray from the left camera (1: isotropic; the share across the ray is always whole).
+    Searched as far in depth as in the image, a fast hand's depth, which the skin likelihood
+    holds only loosely, ran off: in the rendered wave (seed 0) the raised right hand was
+    reported as measured while its depth ran 70-100 mm a frame toward the camera, then lost,
+    the arm's hand 600 mm off. Measured on the arm tracker's quick set as above (2 filter keys,
+    30 runs), (share, speed_diffusion) = (1, 0.6) / (0, 0.6) / (0, 0.8) / (0, 1.0) / (0.3, 0.6):
+    hand error 29.5 / 26.8 / 27.4 / 29.0 / 28.2 mm, elbow 30.4 / 30.7 / 30.7 / 29.9 / 31.3 mm,
+    frames with elbow > 100 mm 2.9 / 2.3 / 3.1 / 2.6 / 3.2 %; of the wave and fast circle
+    frames alone (the crossing arms vary most between keys) 0.94 / 0.37 / 0.12 / 0.25 / 0.06 %;
+    wave seed 0's hand 54 mm with (1, 0.6), 19 mm with all others. The curving test's hand
+    (speeding up to 0.22 m a frame on a 0.2 m circle) stayed measured throughout for 1 / 0 / 2 /
+    3 of 3 filter keys with the first four."""
     max_growth: Float[Array, ""]
     """Upper bound ``g_max`` of the noise factor."""
     sharpness: Float[Array, ""]
@@ -243,7 +261,8 @@ class BlobParams(eqx.Module):
         hand_radius: float = 0.044,
         diffusion: tuple[float, float, float] = (0.012, 0.02, 0.02),
         lost_growth: float = 0.5,
-        speed_diffusion: float = 0.6,
+        speed_diffusion: float = 0.8,
+        speed_diffusion_along_ray: float = 0.0,
         max_growth: float = 3.0,
         sharpness: float = 20.0,
         inner_scale: float = 0.75,
@@ -341,6 +360,7 @@ class BlobParams(eqx.Module):
                 raise ValueError(f"{name} must be an integer >= {lo}; got {value!r}")
         fractions = (
             ("lost_growth", lost_growth), ("speed_diffusion", speed_diffusion),
+            ("speed_diffusion_along_ray", speed_diffusion_along_ray),
             ("velocity_smoothing", velocity_smoothing),
             ("velocity_decay", velocity_decay), ("measured_threshold", measured_threshold),
             ("coast_decay", coast_decay), ("overlap", overlap), ("max_surround", max_surround),
@@ -358,6 +378,7 @@ class BlobParams(eqx.Module):
         self.diffusion = jnp.asarray(d, dtype=dtype)
         self.lost_growth = _scalar(lost_growth, dtype)
         self.speed_diffusion = _scalar(speed_diffusion, dtype)
+        self.speed_diffusion_along_ray = _scalar(speed_diffusion_along_ray, dtype)
         self.max_growth = _scalar(max_growth, dtype)
         self.sharpness = _scalar(sharpness, dtype)
         self.inner_scale = _scalar(inner_scale, dtype)
@@ -589,21 +610,6 @@ def _claimed_centroid(params, mask, cam, centre, r, all_centres, all_r, b, claim
     return new, n * stride * stride, clipped
 
 
-def _bilinear(img: Array, x: Array, y: Array) -> Array:
-    """Bilinear grey value at fractional pixel positions (clamped to the image)."""
-    H, W = img.shape
-    x = jnp.clip(x, 0.0, W - 1.0)
-    y = jnp.clip(y, 0.0, H - 1.0)
-    x0 = jnp.clip(jnp.floor(x).astype(jnp.int32), 0, W - 2)
-    y0 = jnp.clip(jnp.floor(y).astype(jnp.int32), 0, H - 2)
-    fx = x - x0.astype(x.dtype)
-    fy = y - y0.astype(y.dtype)
-    t = img.astype(x.dtype)
-    a, b_ = t[y0, x0], t[y0, x0 + 1]
-    c, d = t[y0 + 1, x0], t[y0 + 1, x0 + 1]
-    return (a * (1 - fx) + b_ * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
-
-
 def _with_central_differences(img: Array) -> Float[Array, "H W 3"]:
     """The image, its central difference along x and along y, per pixel (edges repeated):
     bilinear interpolation is linear, so sampling these at a point gives the image and the
@@ -616,7 +622,8 @@ def _with_central_differences(img: Array) -> Float[Array, "H W 3"]:
 
 
 def _bilinear_channels(img: Float[Array, "H W K"], x: Array, y: Array) -> Float[Array, "... K"]:
-    """:func:`_bilinear` of every channel of ``img`` at once (one gather of K values a corner)."""
+    """Bilinear values of every channel of ``img`` at fractional pixel positions (clamped to the
+    image), one gather of K values a corner."""
     H, W = img.shape[:2]
     x = jnp.clip(x, 0.0, W - 1.0)
     y = jnp.clip(y, 0.0, H - 1.0)
@@ -628,6 +635,11 @@ def _bilinear_channels(img: Float[Array, "H W K"], x: Array, y: Array) -> Float[
     a, b_ = t[y0, x0], t[y0, x0 + 1]
     c, d = t[y0 + 1, x0], t[y0 + 1, x0 + 1]
     return (a * (1 - fx) + b_ * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy
+
+
+def _bilinear(img: Array, x: Array, y: Array) -> Array:
+    """Bilinear grey value at fractional pixel positions (clamped to the image)."""
+    return _bilinear_channels(img[..., None], x, y)[..., 0]
 
 
 def _inverse3(A: Array) -> Array:
@@ -1006,6 +1018,44 @@ def init(params: BlobParams, obs: ImageFeatures, *, key: PRNGKeyArray) -> BlobSt
                      measured=none, ambiguous=none, head_reported=pos[HEAD])  # fmt: skip
 
 
+def _quantized_ray(cam: Camera, points: Float[Array, "B 3"]) -> Float[Array, "B 3"]:
+    """Unit viewing rays of ``cam`` through ``points``, in steps of 2^-10: the predicted
+    positions may differ in their last bit between a batched and a single program, and the
+    prediction noise must not carry that into the cloud."""
+    d = points - camera_center(cam)
+    d = d / jnp.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2] + 1e-12)[:, None]
+    return jnp.round(d * 1024.0) / 1024.0
+
+
+def _predict(params: BlobParams, state: BlobState, key: PRNGKeyArray) -> tuple[Array, Array]:
+    """Step 1: the predicted particles ``(B, P, 3)`` and positions ``(B, 3)``.
+
+    A constant-velocity prediction errs in proportion to the step (a hand on a curve, slowing
+    down): the noise grows by ``speed_diffusion |v| dt``, of which a blob's cloud gets the share
+    ``speed_diffusion_along_ray`` along its viewing ray. A fast blob's depth, which the skin
+    likelihood holds only loosely, need not be searched as far as its image position: searched
+    as far, a raised hand moving fast sideways ran off in depth (70-100 mm a frame toward the
+    camera) while still reported as measured, and was then lost. An ambiguous hand's velocity
+    is not observed (it coasts), so its cloud does not widen with it.
+    """
+    growth = jnp.minimum(1.0 + params.lost_growth * state.lost, params.max_growth)
+    # the step in 0.1 mm steps: the velocity may differ in its last bit between a batched and a
+    # single program, and the noise must not carry that into the cloud
+    step_len = jnp.round(kin.safe_norm(state.velocity * params.dt) * 1e4) * 1e-4
+    step_len = jnp.where(state.ambiguous, 0.0, step_len)
+    speed_sigma = params.speed_diffusion * step_len
+    sigma = params.diffusion * growth + speed_sigma  # (3,)
+    noise = rng.normal(key, state.particles.shape, dtype=state.particles.dtype)
+    predicted = state.position + state.velocity * params.dt
+    ray = _quantized_ray(params.rig.left, predicted)  # (3, 3)
+    # written out, not a dot product: batched and single programs must sum it alike
+    along = noise[..., 0] * ray[:, None, 0] + noise[..., 1] * ray[:, None, 1] + noise[..., 2] * ray[:, None, 2]
+    less_along = (1.0 - params.speed_diffusion_along_ray) * speed_sigma
+    pred_parts = state.particles + (state.velocity * params.dt)[:, None, :]
+    pred_parts = pred_parts + sigma[:, None, None] * noise - (less_along[:, None] * along)[..., None] * ray[:, None, :]
+    return pred_parts, predicted
+
+
 def step(
     params: BlobParams, state: BlobState, obs: ImageFeatures, *, key: PRNGKeyArray
 ) -> tuple[BlobState, BlobInfo]:
@@ -1030,18 +1080,7 @@ def step(
     k_noise, k_res, k_seed = rng.split(key, 3)
 
     # 1. prediction
-    growth = jnp.minimum(1.0 + params.lost_growth * state.lost, params.max_growth)
-    # a constant-velocity prediction errs in proportion to the step; an ambiguous hand's
-    # velocity is not observed (it coasts), so its cloud does not widen with it. The step is
-    # taken in 0.1 mm steps: the velocity may differ in its last bit between a batched and a
-    # single program, and the noise must not carry that into the cloud
-    step_len = jnp.round(kin.safe_norm(state.velocity * params.dt) * 1e4) * 1e-4
-    step_len = jnp.where(state.ambiguous, 0.0, step_len)
-    sigma = params.diffusion * growth + params.speed_diffusion * step_len  # (3,)
-    noise = rng.normal(k_noise, state.particles.shape, dtype=state.particles.dtype)
-    pred_parts = state.particles + (state.velocity * params.dt)[:, None, :]
-    pred_parts = pred_parts + sigma[:, None, None] * noise
-    predicted = state.position + state.velocity * params.dt
+    pred_parts, predicted = _predict(params, state, k_noise)
     # a blob is active (tracked, excluding the others) until it has been lost for
     # reacquire_after frames; a hand coasting through an overlap stays active for max_coast
     coasting = state.ambiguous & (state.lost < params.max_coast)

@@ -230,6 +230,37 @@ def test_moving_hands_are_tracked():
     assert err[:, 0].max() < 18.0
 
 
+def test_prediction_noise_along_the_viewing_ray_is_its_configured_share():
+    # closed form (module docstring, step 1): across a blob's left viewing ray the standard
+    # deviation is sigma g + k |v| dt, along it sigma g + a k |v| dt; a coasting (ambiguous)
+    # hand gets sigma g in every direction
+    from jaxmocap.blobs._filter import _predict
+
+    n = 40000
+    pos = jnp.asarray(POSE)
+    vel = jnp.array([[0.0, 0.0, 0.0], [1.5, 0.6, -1.2], [-2.4, 0.9, 0.6]])
+    lost = jnp.array([0, 2, 0], jnp.int32)
+    dt = 1.0 / 30.0
+    for a, ambiguous in ((0.0, False), (0.25, False), (1.0, False), (0.0, True)):
+        params = jb.BlobParams(RIG, num_particles=n, speed_diffusion=0.8, speed_diffusion_along_ray=a)
+        amb = jnp.array([False, False, ambiguous])
+        state = jb.BlobState(particles=jnp.broadcast_to(pos[:, None], (3, n, 3)), position=pos, velocity=vel,
+                             lost=lost, measured=~amb, ambiguous=amb, head_reported=pos[0])  # fmt: skip
+        parts, predicted = _predict(params, state, jax.random.key(5))
+        np.testing.assert_allclose(predicted, pos + vel * dt, atol=1e-12)
+        for b in range(3):
+            d = np.asarray(parts[b] - predicted[b], np.float64)
+            np.testing.assert_allclose(d.mean(0), 0.0, atol=2e-3)
+            ray = np.asarray(predicted[b]) / np.linalg.norm(predicted[b])  # left camera at the origin
+            side = np.cross(ray, [0.0, 1.0, 0.0])
+            side /= np.linalg.norm(side)
+            growth = min(1.0 + float(params.lost_growth) * int(lost[b]), float(params.max_growth))
+            base = float(params.diffusion[b]) * growth
+            speed = 0.0 if (ambiguous and b == 2) else 0.8 * np.linalg.norm(vel[b]) * dt
+            for direction, expected in ((ray, base + a * speed), (side, base + speed), (np.cross(ray, side), base + speed)):
+                np.testing.assert_allclose(np.std(d @ direction), expected, rtol=0.03)
+
+
 def test_a_hand_speeding_up_on_a_curve_stays_measured():
     # the right hand runs twice round a 0.2 m circle, speeding up to 0.22 m a frame: a
     # constant-velocity prediction misses a curving hand by a share of its step, which the
