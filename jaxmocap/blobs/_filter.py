@@ -127,8 +127,7 @@ class BlobParams(eqx.Module):
     at 15 Hz 36.5 / 31.8 / 31.7 / 30.8 mm, at 30 Hz 27.2 / 26.3 / 26.7 / 30.7 mm (frames with
     elbow > 100 mm 2.2 / 1.7 / 1.7 / 3.1 %); in the fast circle at 15 Hz (hands moving up to
     0.28 m a frame) the right hand was lost for 3-6 frames per turn without it. Those were
-    isotropic; with the noise across the viewing ray only (``speed_diffusion_along_ray`` 0)
-    0.8 is the default, see there."""
+    isotropic; for the share along the viewing ray see ``speed_diffusion_along_ray``."""
     speed_diffusion_along_ray: Float[Array, ""]
     """The share of the ``speed_diffusion`` noise that a blob's cloud gets along its viewing
     ray from the left camera (1: isotropic; the share across the ray is always whole).
@@ -142,7 +141,10 @@ class BlobParams(eqx.Module):
     frames alone (the crossing arms vary most between keys) 0.94 / 0.37 / 0.12 / 0.25 / 0.06 %;
     wave seed 0's hand 54 mm with (1, 0.6), 19 mm with all others. The curving test's hand
     (speeding up to 0.22 m a frame on a 0.2 m circle) stayed measured throughout for 1 / 0 / 2 /
-    3 of 3 filter keys with the first four."""
+    3 of 3 filter keys with the first four, and with (0.3, 0.6) for the test's key; with (0, 0.8)
+    the head of the rendered test sequence was measured in 82 % of its frames (90 % wanted) and
+    a batched run of the test scenes left a single one (6 mm at frame 9, in float64). Default
+    (0.3, 0.6): the depth noise of a fast blob cut to 0.3 of its image noise."""
     max_growth: Float[Array, ""]
     """Upper bound ``g_max`` of the noise factor."""
     sharpness: Float[Array, ""]
@@ -261,8 +263,8 @@ class BlobParams(eqx.Module):
         hand_radius: float = 0.044,
         diffusion: tuple[float, float, float] = (0.012, 0.02, 0.02),
         lost_growth: float = 0.5,
-        speed_diffusion: float = 0.8,
-        speed_diffusion_along_ray: float = 0.0,
+        speed_diffusion: float = 0.6,
+        speed_diffusion_along_ray: float = 0.3,
         max_growth: float = 3.0,
         sharpness: float = 20.0,
         inner_scale: float = 0.75,
