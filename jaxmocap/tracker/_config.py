@@ -105,6 +105,24 @@ class TrackerConfig(eqx.Module):
     30 Hz and 36.4 mm at 15 Hz."""
     still_noise_rise: float = eqx.field(static=True, default=0.02)
     """Largest rise of the edge-error floor per frame (it follows the error down at once)."""
+    coast_velocity: float = eqx.field(static=True, default=0.3)
+    """> 0: while an arm's hand has no 3-D measurement (lost, or known only by its viewing ray,
+    ``ambiguous_hand``), and so no IK samples (Section VII), its particles are carried on by
+    this fraction of the estimate's change over the previous frame before the first run: a
+    damped constant-velocity prediction. Without it, a hand that turned ray-only as it reached
+    the face at 80 mm a frame was lost: the diffused cloud did not follow, and Algorithm 1 took
+    the particles that fitted the ray, an elbow raised beside the head (400 mm off; crossing
+    arms, seed 0). 0: the paper (diffusion only). Measured on the quick set (wave, fast circle,
+    crossing arms, seeds 0-4, 2 keys, 40 frames, mild mismatch) with 0 / 0.3 / 0.4 / 0.5 /
+    0.6: at 30 Hz elbow 31.3 / 26.5 / 27.0 / 26.9 / 26.4 mm, hand 28.2 / 22.7 / 22.4 / 22.7 /
+    22.5 mm, frames with the elbow > 100 mm off 3.2 / 0.8 / 0.9 / 1.1 / 0.7 %; at 15 Hz elbow
+    32.6 / 31.2 / 31.9 / 31.9 / 32.2 mm. 0.8 and 1.0 overshot (crossing arms at 30 Hz: 6.1 and
+    6.0 % of frames > 100 mm against 1.8 % with 0.6). The factor is per frame: a lower one
+    suits a lower frame rate (at 15 Hz, crossing arms and fast circle: 33.8 / 35.3 / 38.1 mm
+    with 0.3 / 0.6 / 0.9)."""
+    coast_max_step: float = eqx.field(static=True, default=0.3)
+    """Largest change (rad) of an angle per frame that ``coast_velocity`` carries on (an axis-angle
+    estimate switching to its 2 pi complement would otherwise read as a huge velocity)."""
     noise_floor: float = eqx.field(static=True, default=0.05)
     """Adaptive noise never goes below this fraction of the full noise."""
     constant_noise_scale: float = eqx.field(static=True, default=0.5)
@@ -211,6 +229,9 @@ class TrackerConfig(eqx.Module):
         if self.still_noise < 0 or self.still_noise_rise < 0:
             raise ValueError(f"TrackerConfig.still_noise and still_noise_rise must be >= 0, got {self.still_noise}, "
                              f"{self.still_noise_rise}")
+        if not (self.coast_velocity >= 0 and self.coast_max_step > 0):
+            raise ValueError(f"TrackerConfig needs coast_velocity >= 0 and coast_max_step > 0, got "
+                             f"{self.coast_velocity}, {self.coast_max_step}")
         if self.fusion_softness < 0:
             raise ValueError(f"TrackerConfig.fusion_softness must be >= 0, got {self.fusion_softness}")
 
@@ -219,9 +240,12 @@ class TrackerConfig(eqx.Module):
         """The algorithm as printed in Azad et al. (2008), where this configuration's defaults
         depart from it: the 0.95 reach clamp, the alpha range bounding the IK samples only, the
         weighted mean of all particles as the estimate, no use of a hand known only by its
-        viewing ray, no shoulder-height search and noise proportional to the edge error alone. ``changes`` override fields as in the constructor."""
+        viewing ray, no shoulder-height search, noise proportional to the edge error alone and no
+        motion prediction while a hand is not measured. ``changes`` override fields as in the
+        constructor."""
         paper = {"reach_fraction": kin.REACH_FRACTION, "alpha_prior": False, "estimate": "mean",
-                 "ambiguous_hand": "ignore", "shoulder_search": 0, "still_noise": 0.0}  # fmt: skip
+                 "ambiguous_hand": "ignore", "shoulder_search": 0, "still_noise": 0.0,
+                 "coast_velocity": 0.0}  # fmt: skip
         return cls(**{**paper, **changes})
 
     @property

@@ -54,6 +54,9 @@ class ArmState(NamedTuple):
     e_g_floor: Float[Array, ""] | None = None
     """Lower envelope of the estimate's edge error over the frames (``TrackerConfig.still_noise``);
     None in a state built by hand: 0."""
+    velocity: Float[Array, " 7"] | None = None
+    """The estimate's change over the last frame (``TrackerConfig.coast_velocity``); None in a
+    state built by hand: 0."""
 
 
 class ArmObservation(NamedTuple):
@@ -160,6 +163,17 @@ def stillness(config: TrackerConfig, moved: Array, hand_measured: Array) -> Arra
     """How still the arm is, in [0, 1]: 1 when the measured hand is where the previous estimate
     put it, 0 from ``still_noise`` metres away on (and without a measured hand)."""
     return jnp.where(hand_measured, jnp.clip(1.0 - moved / config.still_noise, 0.0, 1.0), 0.0)
+
+
+def estimate_change(config: TrackerConfig, state: ArmState, estimate: Float[Array, " 7"]) -> Float[Array, " 7"]:
+    """The angles' change from the previous estimate to ``estimate`` (``ArmState.velocity``),
+    each clipped to ``coast_max_step``; 0 for the shoulder offsets, and 0 after a fresh start
+    (``e_g_prev`` = 1: :func:`init_arm_state`, or the filter held while nobody was seen), whose
+    estimate is a placeholder."""
+    lim = config.coast_max_step
+    change = jnp.clip(estimate[:4] - state.estimate[:4], -lim, lim)
+    change = jnp.where(state.e_g_prev < 1.0, change, 0.0)
+    return jnp.concatenate([change, jnp.zeros((DOF - 4,), change.dtype)])
 
 
 def _clamp(config: TrackerConfig, p: ArmParams, s: Array) -> Array:
@@ -389,7 +403,15 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     anneal = jnp.asarray(config.anneal[: config.num_runs], dtype)
     # run 1 mixes in the IK samples; runs 2.. are identical in structure, so they go through a
     # scan (one copy of the likelihood in the compiled program instead of num_runs)
-    particles, log_w = run(state.particles, state.log_weights, keys[0], anneal[0] * level, True)
+    velocity_prev = jnp.zeros((DOF,), dtype) if state.velocity is None else state.velocity
+    start = state.particles
+    if config.coast_velocity > 0:
+        # without a 3-D hand there are no IK samples to follow the arm (Section VII), and the
+        # diffusion alone does not reach an arm that moved 80 mm: the cloud is carried on by the
+        # estimate's last change, damped (TrackerConfig.coast_velocity)
+        coast = ~jnp.asarray(obs.hand_measured)
+        start = start + jnp.where(coast, config.coast_velocity, 0.0) * velocity_prev
+    particles, log_w = run(start, state.log_weights, keys[0], anneal[0] * level, True)
     if config.num_runs > 1:
         def body(carry, xs):
             k, a = xs
@@ -400,7 +422,9 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     estimate = _clamp(config, p, _mode_mean(config, dims, p, obs, particles, log_w))
     e_g_est, e_d_est = particle_errors(config, dims, rig, p, obs, estimate)  # for the next frame
     e_d_est = jnp.where(cue_on, e_d_est, state.e_d_prev)
-    new_state = ArmState(particles, log_w, estimate, e_d_est, e_g_est, edge_error_floor(config, floor_prev, e_g_est))
+    velocity = estimate_change(config, state, estimate)
+    new_state = ArmState(particles, log_w, estimate, e_d_est, e_g_est, edge_error_floor(config, floor_prev, e_g_est),
+                         velocity)
     # nobody in view: with neither the head (the model's root) nor a hand measured the edge cue
     # alone fits the arm to the background's edges (measured: output jumps of up to 1.2 m a frame
     # while the person was out of view), so the filter holds its particles and estimate until it
@@ -408,7 +432,7 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     # the person returns, in whatever posture (held at the old errors the right arm of the
     # leave_view scene stayed 80-190 mm off for 15 frames after the return)
     held = state._replace(e_d_prev=jnp.asarray(config.t_d**2, dtype), e_g_prev=jnp.asarray(1.0, dtype),
-                          e_g_floor=jnp.zeros((), dtype))
+                          e_g_floor=jnp.zeros((), dtype), velocity=jnp.zeros((DOF,), dtype))
     seen = jnp.asarray(obs.person_seen)
     new_state = jax.tree.map(lambda new, old: jnp.where(seen, new, old), new_state, held)
     estimate, e_g_est = new_state.estimate, new_state.e_g_prev
@@ -434,4 +458,5 @@ def init_arm_state(config: TrackerConfig, p: ArmParams, *, key: PRNGKeyArray, dt
         e_d_prev=jnp.asarray(config.t_d**2, dtype),
         e_g_prev=jnp.asarray(1.0, dtype),
         e_g_floor=jnp.zeros((), dtype),
+        velocity=jnp.zeros((DOF,), dtype),
     )

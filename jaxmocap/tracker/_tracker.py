@@ -110,6 +110,8 @@ def track_arms(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: Stereo
         state = state._replace(shoulder_profile=initial_shoulder_profile(config, p0, state.arms.particles.dtype))
     if state.arms.e_g_floor is None:  # likewise the edge-error floor
         state = state._replace(arms=state.arms._replace(e_g_floor=jnp.zeros_like(state.arms.e_g_prev)))
+    if state.arms.velocity is None:  # and the estimate's last change
+        state = state._replace(arms=state.arms._replace(velocity=jnp.zeros_like(state.arms.estimate)))
     t = observations.head.shape[0]
     keys = rng.split(k1, t)
 

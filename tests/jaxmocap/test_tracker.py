@@ -210,6 +210,63 @@ def test_still_noise_counts_the_edge_error_from_its_floor():
         TrackerConfig(still_noise=-0.01)
 
 
+def test_coasting_carries_the_cloud_by_the_estimates_last_change():
+    """Without a 3-D hand, every particle moves by coast_velocity times the estimate's last
+    change before the first run (with no diffusion the whole step is that shift); with a
+    measured hand, after a fresh start, or in the paper's configuration it does not."""
+    cfg = TrackerConfig(num_particles=16, angle_noise=0.0, offset_noise=0.0, ik_sampling=False)
+    rig, dims, pose, grads, pts, p = _left_arm_setup(cfg)
+    truth = jnp.concatenate([pose.left_arm, pose.left_shoulder_offset])
+    v = jnp.array([0.05, -0.04, 0.03, -0.1, 0.0, 0.0, 0.0])
+    st = ArmState(jnp.broadcast_to(truth, (16, 7)), jnp.zeros(16), truth, jnp.asarray(1e-4), jnp.asarray(0.3),
+                  jnp.asarray(0.0), v)  # fmt: skip
+    step = jax.jit(lambda c, s, o: arm_step(c, dims, rig, p, s, o, key=jr.key(5)), static_argnums=0)
+    lost, measured = _arm_obs(grads, pts, 0, measured=False), _arm_obs(grads, pts, 0)
+    new, info = step(cfg, st, lost)
+    carried = truth + cfg.coast_velocity * v
+    np.testing.assert_allclose(np.asarray(new.particles), np.broadcast_to(carried, (16, 7)), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(info.estimate), carried, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(new.velocity), cfg.coast_velocity * v, atol=1e-6)
+    for c, o in ((cfg, measured), (TrackerConfig.paper(**{f: getattr(cfg, f) for f in
+                                                            ("num_particles", "angle_noise", "offset_noise",
+                                                             "ik_sampling")}), lost)):  # fmt: skip
+        new, _ = step(c, st, o)
+        np.testing.assert_allclose(np.asarray(new.particles), np.broadcast_to(truth, (16, 7)), atol=1e-6)
+        np.testing.assert_allclose(np.asarray(new.velocity), 0.0, atol=1e-6)
+    # the change is clipped to coast_max_step per angle, and 0 after a fresh start
+    jumped = st._replace(estimate=truth - jnp.array([0.5, -0.5, 0.1, 0.0, 0.01, 0.0, 0.0]))
+    new, _ = step(cfg, jumped, measured)
+    np.testing.assert_allclose(np.asarray(new.velocity), [0.3, -0.3, 0.1, 0.0, 0.0, 0.0, 0.0], atol=1e-6)
+    new, _ = step(cfg, jumped._replace(e_g_prev=jnp.asarray(1.0)), measured)
+    np.testing.assert_allclose(np.asarray(new.velocity), 0.0, atol=1e-6)
+    with pytest.raises(ValueError, match="coast_velocity"):
+        TrackerConfig(coast_velocity=-0.1)
+
+
+def test_coasting_follows_an_arm_whose_hand_is_lost():
+    """Ideal edges, the left arm swinging on at 0.03 rad a frame after its hand is lost (frame
+    5 on): carried on by its last change, the cloud stays nearer the elbow than diffusion alone."""
+    rig = armar_head_rig()
+    dims = kin.HumanBodyDimensions.from_height(1.75)
+    t = 16
+    poses = []
+    for k in range(t):
+        pose = _pose()
+        poses.append(kin.UpperBodyPose(pose.head, pose.base_euler, pose.left_arm.at[0].add(0.03 * k),
+                                       pose.right_arm.at[3].add(-0.03 * k), pose.left_shoulder_offset,
+                                       pose.right_shoulder_offset))  # fmt: skip
+    obs, pts = _ideal_sequence(rig, dims, poses)
+    obs = obs._replace(hands_measured=jnp.broadcast_to(jnp.arange(t)[:, None] < 5, (t, 2)))
+    errors = {}
+    for gain in (0.0, 0.6):
+        cfg = TrackerConfig(num_particles=100, coast_velocity=gain)
+        run = jax.jit(lambda o, k: track_arms(cfg, dims, rig, o, key=k))
+        errors[gain] = np.mean([np.linalg.norm(np.asarray(run(obs, jr.key(k))[1].elbow[5:, 0]) - np.asarray(pts[5:, 2]),
+                                               axis=-1).mean() for k in range(3)])  # fmt: skip
+    # measured (float32 script, keys 0-2): 33.7 mm without, 23.2 mm with 0.6
+    assert errors[0.6] < 0.8 * errors[0.0], errors
+
+
 def test_filter_holds_while_nobody_is_seen():
     """Neither head nor hand measured: state and estimate are kept bit for bit (the edges alone
     would fit the background); seen again, the filter moves on."""
