@@ -6,7 +6,8 @@ pose. Every metric is reported as mean and std over seeds; a recording's value i
 ``--streams`` runs of the filters with different keys (``stream_std_elbow_mm``: the spread of a
 recording's mean elbow error between those runs, averaged over recordings). Ablations switch one technique of paper
 A off at a time (product fusion, constant noise, static shoulder, no IK sampling), and this
-project's shoulder-height search (``no_shoulder_search``); ``paper_exact`` runs
+project's shoulder-height search (``no_shoulder_search``) and its motion prediction while a hand is not
+measured (``no_coasting``: ``TrackerConfig.coast_velocity`` 0); ``paper_exact`` runs
 ``TrackerConfig.paper()``, the algorithm as printed where the defaults depart from it.
 
 Timing: block_until_ready on every call, compile time reported apart from run time.
@@ -55,6 +56,7 @@ ABLATIONS = {
     "static_shoulder": {"shoulder": "static"},
     "no_ik_sampling": {"ik_sampling": False},
     "no_shoulder_search": {"shoulder_search": 0},  # the IK samples take the previous offset
+    "no_coasting": {"coast_velocity": 0.0},  # no motion prediction while a hand is not measured
     "paper_exact": "paper",  # TrackerConfig.paper(): the algorithm as printed
 }
 
