@@ -8,7 +8,8 @@ Section III).
 One frame = ``num_runs`` runs (annealing layers, Deutscher et al. 2000) of: resample by the last
 weights, diffuse with noise (Section V: proportional to the arm's edge error), in the first run
 replace ``ik_fraction`` of the particles by Algorithm-2 samples (Section VII), clamp to the joint
-space, weight by Algorithm 1.
+space, weight by Algorithm 1. Before the first run, an arm whose hand has no 3-D measurement has
+its particles carried on by the estimate's last change (``TrackerConfig.coast_velocity``).
 """
 
 from __future__ import annotations
