@@ -1043,17 +1043,18 @@ def _predict(params: BlobParams, state: BlobState, key: PRNGKeyArray) -> tuple[A
     growth = jnp.minimum(1.0 + params.lost_growth * state.lost, params.max_growth)
     # the step in 0.1 mm steps: the velocity may differ in its last bit between a batched and a
     # single program, and the noise must not carry that into the cloud
-    step_len = jnp.round(kin.safe_norm(state.velocity * params.dt) * 1e4) * 1e-4
+    step = state.velocity * params.dt  # (B, 3)
+    step_len = jnp.round(kin.safe_norm(step) * 1e4) * 1e-4
     step_len = jnp.where(state.ambiguous, 0.0, step_len)
     speed_sigma = params.speed_diffusion * step_len
     sigma = params.diffusion * growth + speed_sigma  # (3,)
     noise = rng.normal(key, state.particles.shape, dtype=state.particles.dtype)
-    predicted = state.position + state.velocity * params.dt
+    predicted = state.position + step
     ray = _quantized_ray(params.rig.left, predicted)  # (3, 3)
     # written out, not a dot product: batched and single programs must sum it alike
     along = noise[..., 0] * ray[:, None, 0] + noise[..., 1] * ray[:, None, 1] + noise[..., 2] * ray[:, None, 2]
     less_along = (1.0 - params.speed_diffusion_along_ray) * speed_sigma
-    pred_parts = state.particles + (state.velocity * params.dt)[:, None, :]
+    pred_parts = state.particles + step[:, None, :]
     pred_parts = pred_parts + sigma[:, None, None] * noise - (less_along[:, None] * along)[..., None] * ray[:, None, :]
     return pred_parts, predicted
 

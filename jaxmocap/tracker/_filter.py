@@ -170,7 +170,7 @@ def estimate_change(config: TrackerConfig, state: ArmState, estimate: Float[Arra
     """The angles' change from the previous estimate to ``estimate`` (``ArmState.velocity``),
     each clipped to ``coast_max_step``; 0 for the shoulder offsets, and 0 after a fresh start
     (``e_g_prev`` = 1: :func:`init_arm_state`, or the filter held while nobody was seen), whose
-    estimate is a placeholder."""
+    estimate is not a tracked pose (zeros at init)."""
     lim = config.coast_max_step
     change = jnp.clip(estimate[:4] - state.estimate[:4], -lim, lim)
     change = jnp.where(state.e_g_prev < 1.0, change, 0.0)
