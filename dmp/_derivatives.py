@@ -57,8 +57,32 @@ def local_polynomial_derivatives(
         vander = u[:, None] ** powers[None, :] / factorials  # Taylor basis u^k / k!
         # normal equations of a small, well-scaled fit (u in [-2, 2])
         gram = vander.T @ vander
-        chol = jnp.linalg.cholesky(gram)
-        coef = jax.scipy.linalg.cho_solve((chol, True), vander.T @ values[idx])  # (p + 1, D)
+        coef = _small_spd_solve(gram, vander.T @ values[idx])  # (p + 1, D)
         return coef[1] / h, coef[2] / (h * h)
 
     return jax.vmap(one)(jnp.arange(n))
+
+
+def _small_spd_solve(a: Float[Array, "K K"], b: Float[Array, "K D"]) -> Float[Array, "K D"]:
+    """``a x = b`` for a small symmetric positive definite ``a`` by a Cholesky factorisation
+    unrolled over its static size: elementwise operations only. Vmapped over every sample of a
+    demonstration (or of 27 at once in ``learn_library``) a LAPACK call would become one large
+    batched kernel, and jaxlib 0.10 deadlocks a 2-core machine when two of those run at once
+    (tests/hlo_lapack.py)."""
+    k = a.shape[0]
+
+    def total(terms, like):
+        return sum(terms, jnp.zeros_like(like))
+
+    low: dict[tuple[int, int], Array] = {}
+    for j in range(k):
+        low[j, j] = jnp.sqrt(a[j, j] - total((low[j, p] ** 2 for p in range(j)), a[j, j]))
+        for i in range(j + 1, k):
+            low[i, j] = (a[i, j] - total((low[i, p] * low[j, p] for p in range(j)), a[i, j])) / low[j, j]
+    y: list[Array] = []
+    for i in range(k):  # L y = b
+        y.append((b[i] - total((low[i, p] * y[p] for p in range(i)), b[i])) / low[i, i])
+    x: list[Array] = [b[0]] * k
+    for i in reversed(range(k)):  # L^T x = y
+        x[i] = (y[i] - total((low[p, i] * x[p] for p in range(i + 1, k)), b[i])) / low[i, i]
+    return jnp.stack(x)

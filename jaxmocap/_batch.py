@@ -311,7 +311,9 @@ def track_many(
             last-bit differences between the sharded and one-device programs remain). Larger chunks
             pay off on accelerators; on CPUs they did not here (``benchmarks/batch.py``), and
             the particle filters amplify the float rounding differences vectorisation brings
-            (different but equally valid tracks).
+            (different but equally valid tracks). On a 2-core machine keep it below 100: from
+            about 157 on, two of the frame's batched SVDs split over the thread pool at once,
+            which hangs jaxlib 0.10 (README, Limitations).
 
     Returns:
         :class:`BatchTrackResult` (JAX arrays, sharded over the batch axis when a mesh is used).
