@@ -33,15 +33,17 @@ def _spd(n, batch):
 
 def test_checker_flags_independent_batched_choleskys_and_passes_chained_ones():
     a = _spd(50, 16)  # two of these side by side hung this machine within 200 runs
-    pairs = concurrent_lapack_pairs(_compiled_text(lambda a, b: (jnp.linalg.cholesky(a), jnp.linalg.cholesky(b)), a, a * 2))
+    side_by_side = lambda a, b: (jnp.linalg.cholesky(a), jnp.linalg.cholesky(b))
+    pairs = concurrent_lapack_pairs(_compiled_text(side_by_side, a, a * 2))
     assert len(pairs) == 1
     first, second = pairs[0]
     assert {first.target, second.target} == {"lapack_dpotrf_ffi"}
     assert (first.batch, first.n) == (16, 50)
     assert first.fans_out() and second.fans_out()
-    assert concurrent_lapack_pairs(_compiled_text(lambda a, b: jnp.linalg.cholesky(jnp.linalg.cholesky(a) + b), a, a)) == []
+    chained = lambda a, b: jnp.linalg.cholesky(jnp.linalg.cholesky(a) + b)
+    assert concurrent_lapack_pairs(_compiled_text(chained, a, a)) == []
     small = _spd(4, 8)  # below any fan-out: runs inline
-    assert concurrent_lapack_pairs(_compiled_text(lambda a, b: (jnp.linalg.cholesky(a), jnp.linalg.cholesky(b)), small, small)) == []
+    assert concurrent_lapack_pairs(_compiled_text(side_by_side, small, small)) == []
 
     def loop(a, b):  # a call inside a loop body counts for the loop instruction
         return jnp.linalg.cholesky(a), jax.lax.fori_loop(0, 3, lambda i, x: jnp.linalg.cholesky(x) * 0.5 + b, b)
