@@ -52,6 +52,17 @@ def test_local_polynomial_derivatives_exact_for_cubics_on_any_grid():
     np.testing.assert_allclose(a[3:-3, 1], -9 * np.sin(3 * t[3:-3]), atol=0.1)
 
 
+def test_small_spd_solve_matches_numpy():
+    from dmp._derivatives import _small_spd_solve
+
+    rng = np.random.default_rng(5)
+    for k in (1, 3, 4, 7, 11):
+        m = rng.normal(size=(k + 4, k))
+        a, b = m.T @ m + 0.1 * np.eye(k), rng.normal(size=(k, 2))
+        np.testing.assert_allclose(_small_spd_solve(jnp.asarray(a), jnp.asarray(b)), np.linalg.solve(a, b),
+                                   rtol=1e-10, atol=1e-10)  # fmt: skip
+
+
 def test_fit_weights_match_numpy_least_squares_and_lwr():
     rng = np.random.default_rng(1)
     n, nb = 200, 15
