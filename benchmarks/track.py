@@ -7,7 +7,8 @@ pose. Every metric is reported as mean and std over seeds; a recording's value i
 recording's mean elbow error between those runs, averaged over recordings). Ablations switch one technique of paper
 A off at a time (product fusion, constant noise, static shoulder, no IK sampling), and this
 project's shoulder-height search (``no_shoulder_search``) and its motion prediction while a hand is not
-measured (``no_coasting``: ``TrackerConfig.coast_velocity`` 0); ``paper_exact`` runs
+measured (``no_coasting``: ``TrackerConfig.coast_velocity`` 0) and its still-arm prior (``no_still_prior``,
+also for the static pose: ``static_std_rad_no_still_prior``); ``paper_exact`` runs
 ``TrackerConfig.paper()``, the algorithm as printed where the defaults depart from it.
 
 Timing: block_until_ready on every call, compile time reported apart from run time.
@@ -57,6 +58,7 @@ ABLATIONS = {
     "no_ik_sampling": {"ik_sampling": False},
     "no_shoulder_search": {"shoulder_search": 0},  # the IK samples take the previous offset
     "no_coasting": {"coast_velocity": 0.0},  # no motion prediction while a hand is not measured
+    "no_still_prior": {"still_prior": 0.0},  # no transition prior holding a still arm
     "paper_exact": "paper",  # TrackerConfig.paper(): the algorithm as printed
 }
 
@@ -257,6 +259,12 @@ def main(argv=None):
     results["static_std_rad_raw"] = raw[settle:].std(axis=0).mean(axis=0).tolist()
     el = np.asarray(out.elbows[settle:])
     results["static_elbow_std_mm"] = float(np.linalg.norm(el - el.mean(axis=0), axis=-1).mean() * 1000)
+    # the same without the still-arm prior (TrackerConfig.still_prior), same key
+    out0, _, _ = _run(CaptureModel.create(rec.rig, **colours, config=TrackerConfig(still_prior=0.0)), lefts, rights,
+                      jr.key(0))  # fmt: skip
+    raw0 = np.asarray(out0.arm_angles)
+    smooth0 = np.stack([np.asarray(smooth_arm_trajectory(jnp.asarray(raw0[:, a]))) for a in range(2)], 1)
+    results["static_std_rad_no_still_prior"] = smooth0[settle:].std(axis=0).mean(axis=0).tolist()
 
     # online: one frame at a time through the jitted step, called as ``jaxmocap live`` calls it
     # (camera frames as NumPy arrays, a key folded per frame); three passes over the frames, the

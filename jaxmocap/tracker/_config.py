@@ -105,6 +105,39 @@ class TrackerConfig(eqx.Module):
     30 Hz and 36.4 mm at 15 Hz."""
     still_noise_rise: float = eqx.field(static=True, default=0.02)
     """Largest rise of the edge-error floor per frame (it follows the error down at once)."""
+    still_prior: float = eqx.field(static=True, default=0.03)
+    """> 0: while the arm is still (:func:`jaxmocap.tracker._filter.still_arm_weight`, a weight
+    w in [0, 1]), every particle's log weight, in every run, loses
+    ``0.5 w |theta - theta_prev|^2 / still_prior^2`` (theta: the 4 angles, theta_prev the
+    previous estimate's): a transition prior that holds a still arm where it was. Where the
+    likelihood is flat (the rotation about a nearly straight upper arm, a hand fixed by the
+    distance cue) the resampled cloud otherwise random-walks from frame to frame: with the true
+    head and hands in place of the blob tracker's the angles' std was as high (0.030 rad), so
+    it is the filter's own drift, not measurement noise. Measured on the rendered static pose
+    (5 keys, std after 10 frames, worst of the 4 angles): 0.033 rad without, 0.011 with; on the
+    quick set (wave, fast circle, crossing arms, seeds 0-4, 2 keys, 40 frames) elbow 26.3 vs
+    26.5 mm at 30 Hz, 31.3 vs 31.2 mm at 15 Hz, hand 23.4 vs 22.7 mm, frames > 100 mm 1.5 vs
+    0.8 %; crossing arms with 3 other keys elbow 28.3 vs 30.4 mm, 3.4 vs 3.9 % > 100 mm.
+    Counting stillness from the hand's distance to the previous estimate's hand (as
+    ``still_noise`` does) held moving arms back: 34.1 mm at 30 Hz (0.05 rad). 0: off (the
+    paper)."""
+    still_prior_after: int = eqx.field(static=True, default=10)
+    """Frames after a fresh start (the first frame, or the person back in view) before the
+    still-arm prior applies: held from the start, an arm still while the automatic start
+    converges kept that estimate's errors (crossing arms, the right arm still for 7 frames, 15
+    runs: elbow 37.4 mm, 8.2 % > 100 mm with it from the start, 28.3 mm, 3.4 % with 10, 30.4
+    mm, 3.9 % without the prior)."""
+    still_prior_radius: float = eqx.field(static=True, default=0.008)
+    """Offset (m) of the measured hand from its running average, across the viewing ray, from
+    which on the arm no longer counts as still (stereo places a hand to 1-2 mm across the ray,
+    to 5-7 mm along it)."""
+    still_prior_smoothing: float = eqx.field(static=True, default=0.3)
+    """Weight a of the new measurement in the hand's running average (a hand moving v a frame
+    lies v (1 - a) / a, here 2.3 v, from it)."""
+    still_prior_edge: float = eqx.field(static=True, default=0.01)
+    """Rise of the previous estimate's edge error from the previous images to the new ones from
+    which on the arm no longer counts as still (its contour no longer fits: the arm moved,
+    though the hand may not have)."""
     coast_velocity: float = eqx.field(static=True, default=0.3)
     """> 0: while an arm's hand has no 3-D measurement (lost, or known only by its viewing ray,
     ``ambiguous_hand``), and so no IK samples (Section VII), its particles are carried on by
@@ -226,6 +259,13 @@ class TrackerConfig(eqx.Module):
                 f"0 <= shoulder_search_memory < 1 and shoulder_search_sigma >= 0; got {self.shoulder_search_alphas}, "
                 f"{self.shoulder_search_range}, {self.shoulder_search_memory}, {self.shoulder_search_sigma}"
             )
+        if self.still_prior < 0 or (self.still_prior > 0 and not (
+                self.still_prior_radius > 0 and self.still_prior_edge > 0 and 0 < self.still_prior_smoothing <= 1
+                and self.still_prior_after >= 0)):
+            raise ValueError("TrackerConfig: still_prior must be >= 0, and with it still_prior_radius > 0, "
+                             "still_prior_edge > 0, 0 < still_prior_smoothing <= 1 and still_prior_after >= 0; got "
+                             f"{self.still_prior}, {self.still_prior_radius}, {self.still_prior_edge}, "
+                             f"{self.still_prior_smoothing}, {self.still_prior_after}")
         if self.still_noise < 0 or self.still_noise_rise < 0:
             raise ValueError(f"TrackerConfig.still_noise and still_noise_rise must be >= 0, got {self.still_noise}, "
                              f"{self.still_noise_rise}")
@@ -240,12 +280,12 @@ class TrackerConfig(eqx.Module):
         """The algorithm as printed in Azad et al. (2008), where this configuration's defaults
         depart from it: the 0.95 reach clamp, the alpha range bounding the IK samples only, the
         weighted mean of all particles as the estimate, no use of a hand known only by its
-        viewing ray, no shoulder-height search, noise proportional to the edge error alone and no
-        motion prediction while a hand is not measured. ``changes`` override fields as in the
-        constructor."""
+        viewing ray, no shoulder-height search, noise proportional to the edge error alone, no
+        motion prediction while a hand is not measured and no still-arm prior. ``changes``
+        override fields as in the constructor."""
         paper = {"reach_fraction": kin.REACH_FRACTION, "alpha_prior": False, "estimate": "mean",
                  "ambiguous_hand": "ignore", "shoulder_search": 0, "still_noise": 0.0,
-                 "coast_velocity": 0.0}  # fmt: skip
+                 "coast_velocity": 0.0, "still_prior": 0.0}  # fmt: skip
         return cls(**{**paper, **changes})
 
     @property

@@ -19,7 +19,7 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Bool, Float, PRNGKeyArray
+from jaxtyping import Array, Bool, Float, Int, PRNGKeyArray
 
 import kinematics as kin
 
@@ -58,6 +58,12 @@ class ArmState(NamedTuple):
     velocity: Float[Array, " 7"] | None = None
     """The estimate's change over the last frame (``TrackerConfig.coast_velocity``); None in a
     state built by hand: 0."""
+    hand_slow: Float[Array, "3"] | None = None
+    """Running average of the measured hand (``TrackerConfig.still_prior``); None in a state
+    built by hand: no history, the arm does not count as still."""
+    frames_tracked: Int[Array, ""] | None = None
+    """Frames since the last fresh start (``TrackerConfig.still_prior_after``); None in a state
+    built by hand: as many as that."""
 
 
 class ArmObservation(NamedTuple):
@@ -175,6 +181,44 @@ def estimate_change(config: TrackerConfig, state: ArmState, estimate: Float[Arra
     change = jnp.clip(estimate[:4] - state.estimate[:4], -lim, lim)
     change = jnp.where(state.e_g_prev < 1.0, change, 0.0)
     return jnp.concatenate([change, jnp.zeros((DOF - 4,), change.dtype)])
+
+
+def running_hand(config: TrackerConfig, state: ArmState, obs: ArmObservation) -> Float[Array, " 3"]:
+    """The measured hand's running average after this frame (``ArmState.hand_slow``): moved
+    toward a measured hand by ``still_prior_smoothing``, restarted at it after a fresh start
+    (``e_g_prev`` = 1, as in :func:`estimate_change`), held while the hand is not measured."""
+    measured = jnp.asarray(obs.hand_measured)
+    if state.hand_slow is None:
+        return jnp.where(measured, obs.hand, jnp.zeros_like(obs.hand))
+    a = config.still_prior_smoothing
+    moved = a * obs.hand + (1.0 - a) * state.hand_slow
+    return jnp.where(measured, jnp.where(state.e_g_prev < 1.0, moved, obs.hand), state.hand_slow)
+
+
+def still_arm_weight(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: ArmState,
+                     obs: ArmObservation) -> Float[Array, ""]:  # fmt: skip
+    """How still the arm is for the still-arm prior (``TrackerConfig.still_prior``), in [0, 1].
+
+    The product of two signs that nothing moved: the measured hand's offset from its running
+    average across the left camera's viewing ray, where stereo places it to 1-2 mm (along the
+    ray its depth jitters by 5-7 mm a frame), 1 at 0 and 0 from ``still_prior_radius`` on; and
+    the previous estimate's contour still fitting the new images, 1 when its edge error is no
+    worse than in the previous frame and 0 from ``still_prior_edge`` worse on. 0 without a
+    measured hand, in the first ``still_prior_after`` frames after a fresh start (the estimate
+    is still converging), or without a history (``hand_slow`` None).
+    """
+    if state.hand_slow is None:
+        return jnp.zeros((), state.particles.dtype)
+    ray = kin.normalize(obs.hand - camera_center(rig.left))
+    dev = obs.hand - state.hand_slow
+    across = kin.safe_norm(dev - jnp.dot(dev, ray) * ray)
+    by_hand = jnp.clip(1.0 - across / config.still_prior_radius, 0.0, 1.0)
+    rise = particle_errors(config, dims, rig, p, obs, state.estimate)[0] - state.e_g_prev
+    by_edges = jnp.clip(1.0 - rise / config.still_prior_edge, 0.0, 1.0)
+    on = jnp.asarray(obs.hand_measured) & (state.e_g_prev < 1.0)
+    if state.frames_tracked is not None:
+        on = on & (state.frames_tracked >= config.still_prior_after)
+    return jnp.where(on, by_hand * by_edges, 0.0)
 
 
 def _clamp(config: TrackerConfig, p: ArmParams, s: Array) -> Array:
@@ -392,6 +436,11 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
             # reach the mirror arc, and the prior's own kinematics must not fuse with the
             # likelihood's (see _outside_alpha_range), which makes it cost ~1 us a particle
             log_w = log_w - config.alpha_penalty * _outside_alpha_range(config, dims, p, obs, parts)
+        if config.still_prior > 0:
+            # in every run: the IK samples of the first are spread over the whole elbow circle,
+            # and the later runs' weights would otherwise let the cloud drift again
+            d = (parts[:, :4] - state.estimate[:4]) / config.still_prior
+            log_w = log_w - 0.5 * still_w * jnp.sum(d * d, axis=-1)
         return parts, log_w + carried
 
     floor_prev = jnp.zeros((), dtype) if state.e_g_floor is None else state.e_g_floor
@@ -401,6 +450,7 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
         level = _noise_scale(config, state.e_g_prev, 0, floor_prev, still) / config.anneal[0]
     else:
         level = _noise_scale(config, state.e_g_prev, 0) / config.anneal[0]
+    still_w = still_arm_weight(config, dims, rig, p, state, obs) if config.still_prior > 0 else 0.0
     anneal = jnp.asarray(config.anneal[: config.num_runs], dtype)
     # run 1 mixes in the IK samples; runs 2.. are identical in structure, so they go through a
     # scan (one copy of the likelihood in the compiled program instead of num_runs)
@@ -424,8 +474,11 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     e_g_est, e_d_est = particle_errors(config, dims, rig, p, obs, estimate)  # for the next frame
     e_d_est = jnp.where(cue_on, e_d_est, state.e_d_prev)
     velocity = estimate_change(config, state, estimate)
+    hand_slow = running_hand(config, state, obs).astype(dtype)
+    tracked = jnp.asarray(config.still_prior_after if state.frames_tracked is None else state.frames_tracked)
+    tracked = jnp.where(state.e_g_prev < 1.0, jnp.minimum(tracked + 1, 2**30), 0).astype(jnp.int32)
     new_state = ArmState(particles, log_w, estimate, e_d_est, e_g_est, edge_error_floor(config, floor_prev, e_g_est),
-                         velocity)
+                         velocity, hand_slow, tracked)
     # nobody in view: with neither the head (the model's root) nor a hand measured the edge cue
     # alone fits the arm to the background's edges (measured: output jumps of up to 1.2 m a frame
     # while the person was out of view), so the filter holds its particles and estimate until it
@@ -433,7 +486,9 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     # the person returns, in whatever posture (held at the old errors the right arm of the
     # leave_view scene stayed 80-190 mm off for 15 frames after the return)
     held = state._replace(e_d_prev=jnp.asarray(config.t_d**2, dtype), e_g_prev=jnp.asarray(1.0, dtype),
-                          e_g_floor=jnp.zeros((), dtype), velocity=jnp.zeros((DOF,), dtype))
+                          e_g_floor=jnp.zeros((), dtype), velocity=jnp.zeros((DOF,), dtype),
+                          hand_slow=jnp.zeros((3,), dtype) if state.hand_slow is None else state.hand_slow,
+                          frames_tracked=jnp.zeros((), jnp.int32))
     seen = jnp.asarray(obs.person_seen)
     new_state = jax.tree.map(lambda new, old: jnp.where(seen, new, old), new_state, held)
     estimate, e_g_est = new_state.estimate, new_state.e_g_prev
@@ -460,4 +515,6 @@ def init_arm_state(config: TrackerConfig, p: ArmParams, *, key: PRNGKeyArray, dt
         e_g_prev=jnp.asarray(1.0, dtype),
         e_g_floor=jnp.zeros((), dtype),
         velocity=jnp.zeros((DOF,), dtype),
+        hand_slow=jnp.zeros((3,), dtype),
+        frames_tracked=jnp.zeros((), jnp.int32),
     )

@@ -1,5 +1,7 @@
 """Arm tracker: Algorithm 1 on hand-computed cases, the edge cue's extremes, filter steps."""
 
+import dataclasses
+
 import cv2
 import jax
 import jax.numpy as jnp
@@ -208,6 +210,76 @@ def test_still_noise_counts_the_edge_error_from_its_floor():
     assert TrackerConfig.paper().still_noise == 0.0
     with pytest.raises(ValueError, match="still_noise"):
         TrackerConfig(still_noise=-0.01)
+
+
+def test_still_arm_weight_and_prior_against_their_formulas():
+    """The stillness of the still-arm prior is (1 - across / radius) (1 - rise / edge), clipped:
+    ``across`` the measured hand's offset from its running average across the left camera's
+    viewing ray, ``rise`` the previous estimate's edge-error rise; in the filter the prior adds
+    exactly -0.5 w |theta - theta_prev|^2 / sigma^2 to every particle's log weight."""
+    from jaxmocap.tracker._filter import running_hand, still_arm_weight
+
+    cfg = TrackerConfig(num_particles=256, num_runs=1, ik_sampling=False, alpha_prior=False, shoulder_search=0)
+    rig, dims, pose, grads, pts, p = _left_arm_setup(cfg)
+    truth = jnp.concatenate([pose.left_arm, pose.left_shoulder_offset])
+    obs = _arm_obs(grads, pts, 0)
+    e_g_truth = float(particle_errors(cfg, dims, rig, p, obs, truth)[0])
+    hand = np.asarray(pts[3])
+    ray = hand - np.asarray(camera_center(rig.left))
+    ray /= np.linalg.norm(ray)
+    across_dir = np.cross(ray, [0.0, 1.0, 0.0])
+    across_dir /= np.linalg.norm(across_dir)
+    r, de = cfg.still_prior_radius, cfg.still_prior_edge
+    base = ArmState(jnp.broadcast_to(truth, (256, 7)), jnp.zeros(256), truth, jnp.asarray(1e-4),
+                    jnp.asarray(e_g_truth), jnp.asarray(0.0), jnp.zeros(7), jnp.asarray(hand))  # fmt: skip
+    for along, across, rise, want in ((0.0, 0.0, 0.0, 1.0), (0.05, 0.0, 0.0, 1.0), (0.0, 0.5 * r, 0.0, 0.5),
+                                      (0.03, 0.25 * r, 0.5 * de, 0.375), (0.0, 2 * r, 0.0, 0.0),
+                                      (0.0, 0.0, 2 * de, 0.0), (0.0, 0.0, -0.05, 1.0)):  # fmt: skip
+        # the running average lies ``along`` the ray and ``across`` it from the measured hand
+        st = base._replace(hand_slow=jnp.asarray(hand - along * ray - across * across_dir),
+                           e_g_prev=jnp.asarray(e_g_truth - rise))  # fmt: skip
+        np.testing.assert_allclose(float(still_arm_weight(cfg, dims, rig, p, st, obs)), want, atol=2e-3)
+    # no measured hand, a fresh start (e_g_prev = 1), or no history: not still
+    assert float(still_arm_weight(cfg, dims, rig, p, base, obs._replace(hand_measured=jnp.asarray(False)))) == 0.0
+    assert float(still_arm_weight(cfg, dims, rig, p, base._replace(e_g_prev=jnp.asarray(1.0)), obs)) == 0.0
+    assert float(still_arm_weight(cfg, dims, rig, p, base._replace(hand_slow=None), obs)) == 0.0
+    # within still_prior_after frames of a fresh start: not yet (the start is converging)
+    n = cfg.still_prior_after
+    for tracked, want in ((0, 0.0), (n - 1, 0.0), (n, 1.0), (None, 1.0)):
+        st = base._replace(frames_tracked=None if tracked is None else jnp.asarray(tracked, jnp.int32))
+        np.testing.assert_allclose(float(still_arm_weight(cfg, dims, rig, p, st, obs)), want, atol=2e-3)
+    # the running average: a + (1 - a) toward a measured hand, restarted after a fresh start,
+    # held without a measurement
+    a = cfg.still_prior_smoothing
+    prev = jnp.asarray(hand + 0.02)
+    st = base._replace(hand_slow=prev)
+    np.testing.assert_allclose(running_hand(cfg, st, obs), a * hand + (1 - a) * (hand + 0.02), atol=1e-7)
+    np.testing.assert_allclose(running_hand(cfg, st._replace(e_g_prev=jnp.asarray(1.0)), obs), hand, atol=1e-7)
+    np.testing.assert_allclose(running_hand(cfg, st, obs._replace(hand_measured=jnp.asarray(False))), prev)
+    # in the filter: the same key gives the same particles, and the log weights differ by the
+    # prior's term (w from the running average a quarter radius across the ray)
+    st = base._replace(hand_slow=jnp.asarray(hand - 0.25 * r * across_dir))
+    w = float(still_arm_weight(cfg, dims, rig, p, st, obs))
+    assert 0.5 < w < 0.8
+    step = jax.jit(lambda c, s: arm_step(c, dims, rig, p, s, obs, key=jr.key(6)), static_argnums=0)
+    on, off = step(cfg, st)[0], step(dataclasses.replace(cfg, still_prior=0.0), st)[0]
+    np.testing.assert_array_equal(np.asarray(on.particles), np.asarray(off.particles))
+    d2 = np.sum((np.asarray(on.particles[:, :4]) - np.asarray(truth[:4])) ** 2, axis=-1)
+    assert d2.std() > 0  # the particles are spread (the adaptive noise), so the test can fail
+    np.testing.assert_allclose(np.asarray(on.log_weights - off.log_weights), -0.5 * w * d2 / cfg.still_prior**2,
+                               rtol=1e-3, atol=1e-4)  # fmt: skip
+    # the running average and the frame count are carried in the state; a fresh start (the
+    # first frame) restarts the count; the paper has no such prior
+    np.testing.assert_allclose(np.asarray(on.hand_slow), a * hand + (1 - a) * np.asarray(st.hand_slow), atol=1e-6)
+    assert int(on.frames_tracked) == n + 1
+    fresh = step(cfg, init_arm_state(cfg, p, key=jr.key(7)))[0]
+    assert int(fresh.frames_tracked) == 0
+    assert int(step(cfg, fresh)[0].frames_tracked) == 1
+    assert TrackerConfig.paper().still_prior == 0.0
+    with pytest.raises(ValueError, match="still_prior"):
+        TrackerConfig(still_prior=-0.1)
+    with pytest.raises(ValueError, match="still_prior_radius"):
+        TrackerConfig(still_prior_radius=0.0)
 
 
 def test_coasting_carries_the_cloud_by_the_estimates_last_change():
@@ -520,7 +592,9 @@ def test_shoulder_search_places_the_shoulder_the_edges_alone_do_not():
     phases = np.sin(np.arange(14) / 14 * np.pi)
     obs, pts = _ideal_sequence(rig, dims, [
         _raised_left_arm_pose(-0.025, left_arm=(0.0, 0.3 * q, -1.3 + 0.3 * q, -0.6)) for q in phases])  # fmt: skip
-    cfg = TrackerConfig(num_particles=100)
+    # the search alone: the still-arm prior holds a slowly moving arm's angles, which delays the
+    # offset's move to the searched height (measured: -16 mm instead of -25 mm after 14 frames)
+    cfg = TrackerConfig(num_particles=100, still_prior=0.0)
     state, info = jax.jit(lambda o, k: track_arms(cfg, dims, rig, o, key=k))(obs, jr.key(0))
     offset_y = np.asarray(info.estimate[:, 0, 5])
     assert np.all(np.abs(offset_y[-5:] + 0.025) < 0.01), offset_y
