@@ -247,24 +247,22 @@ def main(argv=None):
     # static pose: std of the estimated angles while the person does not move
     rec, lefts, rights, colours = _render(tmp, "static", frames, 0)
     model = CaptureModel.create(rec.rig, **colours)
-    out, _, _ = _run(model, lefts, rights, jr.key(0))
     settle = min(10, frames // 4)
     # the product's angles (jaxmocap.track): post-processed for continuity and uniqueness (paper A,
-    # Sec. VIII-B: axis-angle flips, the twist held at a straight elbow); raw filter output apart
+    # Sec. VIII-B: axis-angle flips, the twist held at a straight elbow); raw filter output apart;
+    # and the same without the still-arm prior (TrackerConfig.still_prior), same key
     from jaxmocap.tracker import smooth_arm_trajectory
 
-    raw = np.asarray(out.arm_angles)
-    smooth = np.stack([np.asarray(smooth_arm_trajectory(jnp.asarray(raw[:, a]))) for a in range(2)], 1)
-    results["static_std_rad"] = smooth[settle:].std(axis=0).mean(axis=0).tolist()
-    results["static_std_rad_raw"] = raw[settle:].std(axis=0).mean(axis=0).tolist()
-    el = np.asarray(out.elbows[settle:])
-    results["static_elbow_std_mm"] = float(np.linalg.norm(el - el.mean(axis=0), axis=-1).mean() * 1000)
-    # the same without the still-arm prior (TrackerConfig.still_prior), same key
-    out0, _, _ = _run(CaptureModel.create(rec.rig, **colours, config=TrackerConfig(still_prior=0.0)), lefts, rights,
-                      jr.key(0))  # fmt: skip
-    raw0 = np.asarray(out0.arm_angles)
-    smooth0 = np.stack([np.asarray(smooth_arm_trajectory(jnp.asarray(raw0[:, a]))) for a in range(2)], 1)
-    results["static_std_rad_no_still_prior"] = smooth0[settle:].std(axis=0).mean(axis=0).tolist()
+    no_prior = CaptureModel.create(rec.rig, **colours, config=TrackerConfig(still_prior=0.0))
+    for suffix, m in (("", model), ("_no_still_prior", no_prior)):
+        out, _, _ = _run(m, lefts, rights, jr.key(0))
+        raw = np.asarray(out.arm_angles)
+        smooth = np.stack([np.asarray(smooth_arm_trajectory(jnp.asarray(raw[:, a]))) for a in range(2)], 1)
+        results["static_std_rad" + suffix] = smooth[settle:].std(axis=0).mean(axis=0).tolist()
+        if m is model:
+            results["static_std_rad_raw"] = raw[settle:].std(axis=0).mean(axis=0).tolist()
+            el = np.asarray(out.elbows[settle:])
+            results["static_elbow_std_mm"] = float(np.linalg.norm(el - el.mean(axis=0), axis=-1).mean() * 1000)
 
     # online: one frame at a time through the jitted step, called as ``jaxmocap live`` calls it
     # (camera frames as NumPy arrays, a key folded per frame); three passes over the frames, the

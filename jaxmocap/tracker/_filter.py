@@ -60,7 +60,8 @@ class ArmState(NamedTuple):
     state built by hand: 0."""
     hand_slow: Float[Array, "3"] | None = None
     """Running average of the measured hand (``TrackerConfig.still_prior``); None in a state
-    built by hand: no history, the arm does not count as still."""
+    built by hand: no history, the arm does not count as still (``track_arms`` starts the
+    history at the first frame's hands)."""
     frames_tracked: Int[Array, ""] | None = None
     """Frames since the last fresh start (``TrackerConfig.still_prior_after``); None in a state
     built by hand: as many as that."""

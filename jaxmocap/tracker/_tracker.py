@@ -112,8 +112,9 @@ def track_arms(config: TrackerConfig, dims: kin.HumanBodyDimensions, rig: Stereo
         state = state._replace(arms=state.arms._replace(e_g_floor=jnp.zeros_like(state.arms.e_g_prev)))
     if state.arms.velocity is None:  # and the estimate's last change
         state = state._replace(arms=state.arms._replace(velocity=jnp.zeros_like(state.arms.estimate)))
-    if state.arms.hand_slow is None:  # and the still-arm prior's history
-        state = state._replace(arms=state.arms._replace(hand_slow=jnp.zeros_like(state.arms.estimate[..., :3])))
+    if state.arms.hand_slow is None:  # and the still-arm prior's history: from the first frame's hands
+        hands = observations.hands[0].astype(state.arms.estimate.dtype)
+        state = state._replace(arms=state.arms._replace(hand_slow=hands))
     if state.arms.frames_tracked is None:
         state = state._replace(arms=state.arms._replace(
             frames_tracked=jnp.full(state.arms.e_g_prev.shape, config.still_prior_after, jnp.int32)))

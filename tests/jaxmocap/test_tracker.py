@@ -605,3 +605,11 @@ def test_shoulder_search_places_the_shoulder_the_edges_alone_do_not():
     more, _ = jax.jit(lambda o, s, k: track_arms(cfg, dims, rig, o, key=k, state=s))(
         obs, state._replace(shoulder_profile=None), jr.key(1))  # fmt: skip
     assert more.shoulder_profile.shape == (cfg.shoulder_search,)
+    # and one without the still-arm prior's history starts it at the first frame's hands (not at
+    # the origin, which would read as a still hand on its viewing ray)
+    first = jax.tree_util.tree_map(lambda x: x[:1], obs)
+    bare = state._replace(arms=state.arms._replace(hand_slow=None, frames_tracked=None))
+    one, _ = jax.jit(lambda o, s, k: track_arms(cfg, dims, rig, o, key=k, state=s))(first, bare, jr.key(2))
+    measured = np.asarray(first.hands_measured[0])
+    assert measured.any()
+    np.testing.assert_allclose(np.asarray(one.arms.hand_slow)[measured], np.asarray(first.hands[0])[measured], atol=1e-6)
