@@ -612,4 +612,5 @@ def test_shoulder_search_places_the_shoulder_the_edges_alone_do_not():
     one, _ = jax.jit(lambda o, s, k: track_arms(cfg, dims, rig, o, key=k, state=s))(first, bare, jr.key(2))
     measured = np.asarray(first.hands_measured[0])
     assert measured.any()
-    np.testing.assert_allclose(np.asarray(one.arms.hand_slow)[measured], np.asarray(first.hands[0])[measured], atol=1e-6)
+    np.testing.assert_allclose(np.asarray(one.arms.hand_slow)[measured], np.asarray(first.hands[0])[measured],
+                               atol=1e-6)  # fmt: skip
