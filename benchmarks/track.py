@@ -41,7 +41,7 @@ import jax.numpy as jnp  # noqa: E402
 import jax.random as jr  # noqa: E402
 import numpy as np  # noqa: E402
 
-from jaxmocap._capture import CaptureModel, _capture_init_jit, capture_sequence, capture_step  # noqa: E402
+from jaxmocap._capture import CaptureModel, _capture_init_jit, capture_sequence, online_step  # noqa: E402
 from jaxmocap._recording import open_recording  # noqa: E402
 from jaxmocap.scene import SceneConfig, render_recording  # noqa: E402
 from jaxmocap.tracker import TrackerConfig  # noqa: E402
@@ -264,18 +264,18 @@ def main(argv=None):
             el = np.asarray(out.elbows[settle:])
             results["static_elbow_std_mm"] = float(np.linalg.norm(el - el.mean(axis=0), axis=-1).mean() * 1000)
 
-    # online: one frame at a time through the jitted step, called as ``jaxmocap live`` calls it
-    # (camera frames as NumPy arrays, a key folded per frame); three passes over the frames, the
-    # median and 90th percentile of the per-frame times
-    step = jax.jit(capture_step)
+    # online: one frame at a time through jaxmocap.online_step, called as ``jaxmocap live`` calls
+    # it (camera frames as NumPy arrays, the frame's key folded inside); three passes over the
+    # frames, the median and 90th percentile of the per-frame times
+    step = online_step(model)
     state = _capture_init_jit(model, jnp.asarray(lefts[0]), jnp.asarray(rights[0]), key=jr.key(1))
-    state, o = step(model, state, lefts[0], rights[0], key=jr.key(2))
+    state, o = step(state, lefts[0], rights[0], jr.key(2), 0)
     jax.block_until_ready(o)
     times = []
     for _ in range(3):
         for k in range(1, min(len(lefts), 30)):
             t0 = time.perf_counter()
-            state, o = step(model, state, lefts[k], rights[k], key=jr.fold_in(jr.key(3), k))
+            state, o = step(state, lefts[k], rights[k], jr.key(3), k)
             jax.block_until_ready(o)
             times.append(time.perf_counter() - t0)
     results["online_ms_per_frame"] = float(np.median(times) * 1000)

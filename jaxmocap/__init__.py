@@ -17,6 +17,7 @@ from ._capture import (
     capture_observations as capture_observations,
     capture_sequence as capture_sequence,
     capture_step as capture_step,
+    online_step as online_step,
     track as track,
 )
 from ._batch import (

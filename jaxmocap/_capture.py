@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import os
 import time
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
 from typing import NamedTuple
 
 import equinox as eqx
@@ -189,6 +191,69 @@ def capture_observations(model: CaptureModel, state: blob_tracking.BlobState, le
 
 _capture_sequence_jit = jax.jit(capture_sequence)
 _capture_init_jit = jax.jit(capture_init)
+
+
+_PROGRAMS_KEPT = 8
+"""Compiled programs with a model built in that stay cached (least recently used dropped)."""
+_programs: OrderedDict[tuple, Callable] = OrderedDict()
+
+
+def _model_fingerprint(model: CaptureModel) -> tuple:
+    """The model's structure (static configuration included) and the bytes of its arrays."""
+    leaves, treedef = jax.tree.flatten(model)
+    if any(isinstance(x, jax.core.Tracer) for x in leaves):
+        raise ValueError("the capture model is traced here; programs with a model built in need its values "
+                         "(use capture_step / capture_sequence, which take the model as an argument)")  # fmt: skip
+    arrays = [np.asarray(x) for x in leaves]
+    return treedef, tuple((a.dtype.str, a.shape, a.tobytes()) for a in arrays)
+
+
+def program_with_model(name: Hashable, model: CaptureModel, build: Callable[[CaptureModel], Callable]) -> Callable:
+    """``build(model)``, a jitted function with ``model``'s values built into its program,
+    cached by ``name`` (what the program is) and the model's value (an equal model built again reuses it).
+
+    The model's arrays become constants of the compiled program, which XLA folds: the online
+    step took 9.8 instead of 10.5 ms a frame, the whole chain's scan 9.0 instead of 9.5 ms
+    (2-core x86-64), and results can differ from the model-as-argument program's in the last
+    bits. The price is a compilation per model value (30-45 s), so only the online step, which
+    runs one model for a whole session, is built this way; :func:`track` and
+    :func:`jaxmocap.track_many` take the model as an argument and one compilation serves every
+    subject and rig of an image size (on the batch, building the model in gained 2-4 %).
+    """
+    key = (name, _model_fingerprint(model))
+    fn = _programs.get(key)
+    if fn is None:
+        fn = _programs[key] = build(model)
+        while len(_programs) > _PROGRAMS_KEPT:
+            _programs.popitem(last=False)
+    else:
+        _programs.move_to_end(key)
+    return fn
+
+
+def online_step(model: CaptureModel) -> Callable[..., tuple[CaptureState, CaptureFrame]]:
+    """The compiled online step of one capture model, for frame-by-frame use.
+
+    ``step(state, left, right, key, frame)`` is :func:`capture_step` of the pair with the key
+    ``jax.random.fold_in(key, frame)``, jitted with the model's values built into the program
+    (:func:`program_with_model`) and the key folded inside it (folding it outside cost a dispatch
+    of 0.2-0.3 ms a frame). ``jaxmocap live`` runs it; the first call compiles.
+
+    Example::
+
+        step = online_step(model)
+        state = capture_init(model, left0, right0, key=jax.random.key(1))
+        for k, (left, right) in enumerate(frames):
+            state, out = step(state, left, right, key, k)
+    """
+
+    def build(m):
+        def step(state, left, right, key, frame):
+            return capture_step(m, state, left, right, key=jr.fold_in(key, frame))
+
+        return jax.jit(step)
+
+    return program_with_model("online_step", model, build)
 
 
 class TrackResult(NamedTuple):

@@ -1,7 +1,7 @@
 """``jaxmocap live``: online capture from two cameras (or two videos), frame by frame.
 
-Each stereo pair goes through the jitted online step (:func:`jaxmocap.capture_step`) as soon as it
-is grabbed. Results can be streamed as UDP datagrams (the format of :mod:`retarget`'s stream, one
+Each stereo pair goes through the compiled online step (:func:`jaxmocap.online_step`) as soon as
+it is grabbed. Results can be streamed as UDP datagrams (the format of :mod:`retarget`'s stream, one
 frame per datagram, to a process on this machine, e.g. ``retarget``'s receiver feeding a robot) and
 written to a CSV file. The values of one frame, in this order (metres, radians, left camera frame):
 
@@ -96,7 +96,7 @@ def run_live(left: str, right: str, calib: str, *, shirt_rgb, skin_rgb=None, par
     import jax
     import jax.random as jr
 
-    from ._capture import CaptureModel, capture_init, capture_step
+    from ._capture import CaptureModel, capture_init, online_step
     from .cameras import read_stereo_calibration
     from .tracker import TrackerConfig
 
@@ -115,7 +115,7 @@ def run_live(left: str, right: str, calib: str, *, shirt_rgb, skin_rgb=None, par
     model = CaptureModel.create(rig, shirt_rgb=shirt_rgb, skin_rgb=skin_rgb,
                                 config=TrackerConfig(num_particles=particles))  # fmt: skip
     init = jax.jit(capture_init)
-    step = jax.jit(capture_step)
+    step = online_step(model)
     key = jr.key(seed)
     sender = None
     if udp_port is not None:
@@ -134,7 +134,7 @@ def run_live(left: str, right: str, calib: str, *, shirt_rgb, skin_rgb=None, par
             t0 = time.perf_counter()
             if state is None:
                 state = init(model, l_img, r_img, key=jr.fold_in(key, 2**31 - 1))
-            state, out = step(model, state, l_img, r_img, key=jr.fold_in(key, k))
+            state, out = step(state, l_img, r_img, key, k)
             values = frame_values(jax.device_get(out))
             dt = time.perf_counter() - t0
             if k == 0:

@@ -69,3 +69,40 @@ def test_live_bad_sources(video_recording, tmp_path, capsys):
     keep.write_text("user data")
     assert main([*base, "--left", left, "--right", left, "--csv", str(keep)]) == 2
     assert keep.read_text() == "user data"
+
+
+def test_online_step_is_capture_step_with_the_model_built_in(video_recording):
+    import json
+
+    import jax
+    import jax.random as jr
+
+    from jaxmocap import CaptureModel, capture_init, capture_step, online_step
+    from jaxmocap.tracker import TrackerConfig
+    from jaxmocap._capture import program_with_model
+
+    rec = open_recording(video_recording)
+    colours = json.loads((video_recording / "scene.json").read_text())["colours_rgb"]
+
+    def model(shirt=colours["shirt"]):
+        return CaptureModel.create(rec.rig, shirt_rgb=shirt, skin_rgb=colours["skin"],
+                                   config=TrackerConfig(num_particles=16))  # fmt: skip
+
+    m = model()
+    step = online_step(m)
+    # one compiled program per model value: an equal model rebuilt reuses it, another does not
+    assert online_step(model()) is step
+    assert online_step(model((200, 30, 30))) is not step
+    lefts, rights = rec.read_all()
+    key = jr.key(3)
+    ours = theirs = capture_init(m, lefts[0], rights[0], key=jr.key(1))
+    reference = jax.jit(capture_step)
+    for k in range(len(lefts)):
+        ours, out = step(ours, lefts[k], rights[k], key, k)
+        theirs, ref = reference(m, theirs, lefts[k], rights[k], key=jr.fold_in(key, k))
+        # the same frame (keys folded alike); constants folded into the program may move last bits
+        np.testing.assert_allclose(out.head, ref.head, atol=1e-5)
+        np.testing.assert_allclose(out.hands_measured_pos, ref.hands_measured_pos, atol=1e-5)
+        np.testing.assert_allclose(out.elbows, ref.elbows, atol=1e-3)
+    with pytest.raises(ValueError, match="traced"):
+        jax.jit(lambda mm: program_with_model("x", mm, lambda _: None))(m)
