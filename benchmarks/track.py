@@ -192,7 +192,7 @@ def main(argv=None):
 
     results: dict = {"frames_per_recording": frames, "seeds": seeds, "streams": streams, "motions": list(MOTIONS)}
     per_ablation: dict = {name: {"elbow": [], "hand": [], "init": [], "fail": [], "p95": []} for name in ABLATIONS}
-    compile_times, run_rates, ratio_15_30 = [], [], []
+    compile_times, run_rates, ratio_15_30, err_15_30 = [], [], [], []
     stream_spread = []  # per recording: std over the filter's random streams of the mean elbow error
     curves = {}
     for motion in MOTIONS:
@@ -215,6 +215,7 @@ def main(argv=None):
                         out15, _, _ = _run(model, lefts[::2], rights[::2], key)
                         m15, _ = _metrics(out15, gt, slice(None, None, 2))
                         ratio_15_30.append(m15["elbow_err_mm_mean"] / max(m["elbow_err_mm_mean"], 1e-9))
+                        err_15_30.append((m15["elbow_err_mm_mean"], m["elbow_err_mm_mean"]))
                         if seed == 0 and stream == 0:
                             curves[motion] = (out, el)
                             curves[motion + "_15hz"] = (out15, None)
@@ -235,6 +236,9 @@ def main(argv=None):
         "fail_frac": float(np.mean(full["fail"])),
         "init_frames": int(np.max(full["init"])),
         "err_15hz_over_30hz": float(np.mean(ratio_15_30)),
+        # the same runs aggregated the other way: mean error at 15 Hz over mean error at 30 Hz
+        # (the headline above is the mean of each run's own ratio, a paired comparison)
+        "err_15hz_over_30hz_of_means": float(np.mean([a for a, _ in err_15_30]) / np.mean([b for _, b in err_15_30])),
         "fps_batch": float(np.mean(run_rates)),
         "compile_s": float(np.mean(compile_times)),
         "over_seeds": {k: _mean_std(v) for k, v in full.items()},
