@@ -78,8 +78,8 @@ def test_online_step_is_capture_step_with_the_model_built_in(video_recording):
     import jax.random as jr
 
     from jaxmocap import CaptureModel, capture_init, capture_step, online_step
-    from jaxmocap.tracker import TrackerConfig
     from jaxmocap._capture import program_with_model
+    from jaxmocap.tracker import TrackerConfig
 
     rec = open_recording(video_recording)
     colours = json.loads((video_recording / "scene.json").read_text())["colours_rgb"]
