@@ -47,3 +47,26 @@ def test_the_compiled_program_keeps_the_boundary_even_for_constants():
     hlo = fn.lower(img).compile().as_text()
     assert "while" in hlo
     np.testing.assert_array_equal(fn(img), dilate(img > 128, 9))
+
+
+def _equations(jaxpr):
+    for eqn in jaxpr.eqns:
+        yield eqn
+        for p in eqn.params.values():
+            for sub in p if isinstance(p, (list, tuple)) else [p]:
+                inner = getattr(sub, "jaxpr", sub)
+                if hasattr(inner, "eqns"):
+                    yield from _equations(inner)
+
+
+def test_the_loop_never_copies_a_whole_array_even_vmapped():
+    # the loop's body writes one element in place, and a vmapped materialize runs one loop over
+    # the batch (a batched trip count would make JAX select between whole carries every trip)
+    batch = jnp.asarray(np.random.default_rng(4).normal(size=(5, 30)), jnp.float32)
+    for fn in (materialize, jax.vmap(materialize)):
+        jaxpr = jax.make_jaxpr(fn)(batch).jaxpr
+        eqns = list(_equations(jaxpr))
+        assert any(e.primitive.name == "while" for e in eqns)
+        whole = [e for e in eqns if e.primitive.name == "select_n" and e.outvars[0].aval.size > 1]
+        assert not whole, whole
+    np.testing.assert_array_equal(jax.jit(jax.vmap(materialize))(batch), batch)
