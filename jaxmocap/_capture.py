@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Hashable
+from collections.abc import Callable
 from typing import NamedTuple
 
 import equinox as eqx
@@ -193,51 +193,34 @@ _capture_sequence_jit = jax.jit(capture_sequence)
 _capture_init_jit = jax.jit(capture_init)
 
 
-_PROGRAMS_KEPT = 8
-"""Compiled programs with a model built in that stay cached (least recently used dropped)."""
-_programs: OrderedDict[tuple, Callable] = OrderedDict()
+_ONLINE_KEPT = 8
+"""Compiled online steps that stay cached (least recently used dropped)."""
+_online_steps: OrderedDict[tuple, Callable] = OrderedDict()
 
 
 def _model_fingerprint(model: CaptureModel) -> tuple:
     """The model's structure (static configuration included) and the bytes of its arrays."""
     leaves, treedef = jax.tree.flatten(model)
     if any(isinstance(x, jax.core.Tracer) for x in leaves):
-        raise ValueError("the capture model is traced here; programs with a model built in need its values "
-                         "(use capture_step / capture_sequence, which take the model as an argument)")  # fmt: skip
+        raise ValueError("the capture model is traced here; online_step builds the model's values into its "
+                         "program (use capture_step, which takes the model as an argument)")  # fmt: skip
     arrays = [np.asarray(x) for x in leaves]
     return treedef, tuple((a.dtype.str, a.shape, a.tobytes()) for a in arrays)
-
-
-def program_with_model(name: Hashable, model: CaptureModel, build: Callable[[CaptureModel], Callable]) -> Callable:
-    """``build(model)``, a jitted function with ``model``'s values built into its program,
-    cached by ``name`` (what the program is) and the model's value (an equal model built again reuses it).
-
-    The model's arrays become constants of the compiled program, which XLA folds: the online
-    step took 9.8 instead of 10.5 ms a frame, the whole chain's scan 9.0 instead of 9.5 ms
-    (2-core x86-64), and results can differ from the model-as-argument program's in the last
-    bits. The price is a compilation per model value (30-45 s), so only the online step, which
-    runs one model for a whole session, is built this way; :func:`track` and
-    :func:`jaxmocap.track_many` take the model as an argument and one compilation serves every
-    subject and rig of an image size (on the batch, building the model in gained 2-4 %).
-    """
-    key = (name, _model_fingerprint(model))
-    fn = _programs.get(key)
-    if fn is None:
-        fn = _programs[key] = build(model)
-        while len(_programs) > _PROGRAMS_KEPT:
-            _programs.popitem(last=False)
-    else:
-        _programs.move_to_end(key)
-    return fn
 
 
 def online_step(model: CaptureModel) -> Callable[..., tuple[CaptureState, CaptureFrame]]:
     """The compiled online step of one capture model, for frame-by-frame use.
 
     ``step(state, left, right, key, frame)`` is :func:`capture_step` of the pair with the key
-    ``jax.random.fold_in(key, frame)``, jitted with the model's values built into the program
-    (:func:`program_with_model`) and the key folded inside it (folding it outside cost a dispatch
-    of 0.2-0.3 ms a frame). ``jaxmocap live`` runs it; the first call compiles.
+    ``jax.random.fold_in(key, frame)``. It is jitted with the model's values built into the
+    program as constants, which XLA folds, and the key folded inside it (folding it outside cost
+    a dispatch of 0.2-0.3 ms a frame): 9.5-9.7 instead of 10.1-10.5 ms a frame on a 2-core
+    x86-64, in alternating runs. Results can differ from ``jit(capture_step)``'s in the last
+    bits. Steps are cached by the model's value (an equal model built again reuses the
+    compiled step); another model value compiles anew (30-45 s), which is why :func:`track` and
+    :func:`jaxmocap.track_many`, whose one compilation serves every subject and rig of an image
+    size, take the model as an argument (on the batch, building it in gained only 2-4 %).
+    ``jaxmocap live`` runs it; the first call compiles.
 
     Example::
 
@@ -246,14 +229,19 @@ def online_step(model: CaptureModel) -> Callable[..., tuple[CaptureState, Captur
         for k, (left, right) in enumerate(frames):
             state, out = step(state, left, right, key, k)
     """
+    fingerprint = _model_fingerprint(model)
+    step = _online_steps.get(fingerprint)
+    if step is not None:
+        _online_steps.move_to_end(fingerprint)
+        return step
 
-    def build(m):
-        def step(state, left, right, key, frame):
-            return capture_step(m, state, left, right, key=jr.fold_in(key, frame))
+    def one_frame(state, left, right, key, frame):
+        return capture_step(model, state, left, right, key=jr.fold_in(key, frame))
 
-        return jax.jit(step)
-
-    return program_with_model("online_step", model, build)
+    step = _online_steps[fingerprint] = jax.jit(one_frame)
+    while len(_online_steps) > _ONLINE_KEPT:
+        _online_steps.popitem(last=False)
+    return step
 
 
 class TrackResult(NamedTuple):

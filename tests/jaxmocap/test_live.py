@@ -78,7 +78,6 @@ def test_online_step_is_capture_step_with_the_model_built_in(video_recording):
     import jax.random as jr
 
     from jaxmocap import CaptureModel, capture_init, capture_step, online_step
-    from jaxmocap._capture import program_with_model
     from jaxmocap.tracker import TrackerConfig
 
     rec = open_recording(video_recording)
@@ -105,4 +104,4 @@ def test_online_step_is_capture_step_with_the_model_built_in(video_recording):
         np.testing.assert_allclose(out.hands_measured_pos, ref.hands_measured_pos, atol=1e-5)
         np.testing.assert_allclose(out.elbows, ref.elbows, atol=1e-3)
     with pytest.raises(ValueError, match="traced"):
-        jax.jit(lambda mm: program_with_model("x", mm, lambda _: None))(m)
+        jax.jit(online_step)(m)
