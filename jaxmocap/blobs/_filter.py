@@ -7,8 +7,9 @@ person's left and right, :data:`BLOB_NAMES`). Each blob ``b`` has a metric radiu
 particle filter over its 3-D centre ``X`` in the rig's world frame (the left camera frame for a
 calibrated rig). Per frame, for every blob (vmapped) and particle (vmapped):
 
-1. **Prediction**: ``X <- X + v_b dt + N(0, (sigma_b g + k |v_b| dt)^2)``, with ``v_b`` the
-   blob's smoothed velocity, ``g = min(1 + growth * lost_b, g_max)`` widening the search while
+1. **Prediction**: ``X <- X + u_b dt + N(0, (sigma_b g + k |u_b| dt)^2)``, with ``u_b`` the
+   blob's smoothed velocity carried on along its turn (``turn_gain``; ``u_b = v_b`` when the
+   velocity keeps its direction), ``g = min(1 + growth * lost_b, g_max)`` widening the search while
    it is lost and ``k`` (``speed_diffusion``) while it moves fast; along the blob's viewing
    ray the standard deviation is ``sigma_b g + a k |v_b| dt`` (``a``:
    ``speed_diffusion_along_ray``).
@@ -176,6 +177,25 @@ class BlobParams(eqx.Module):
     """Weight of the old velocity in the velocity update (0: last displacement only)."""
     velocity_decay: Float[Array, ""]
     """Velocity factor per frame while a blob is not measured."""
+    turn_gain: Float[Array, ""]
+    """Share of a hand's smoothed velocity's turn over the last measured frame that its
+    prediction carries on (0: constant velocity; the head, whose velocity is mostly noise,
+    always goes straight: turned, it failed its ``head_gate`` more often). A hand moves on arcs about the elbow and shoulder; on an
+    arc, a constant-velocity prediction from the smoothed velocity misses by the step times the
+    turn plus the smoothing's lag. With the turn ``R`` (its angle times ``turn_gain``) the
+    predicted step is ``(R v - a v) / (1 - a)`` (``a``: ``velocity_smoothing``), the next step of
+    a velocity turning steadily by ``R`` whose exponential average is ``v``; a blob that was not
+    measured in the last frame goes straight on. Measured offline on the rendered quick
+    set's true hand paths (wave, fast circle, crossing arms, seeds 0-4) with 5 mm noise, mean
+    prediction error gain 0 / 0.5 / 0.7 / 1.0 at 30 Hz wave 15.1 / 14.2 / 14.1 / 14.3 mm, fast
+    circle 32.5 / 24.2 / 21.5 / 20.0 mm; at 15 Hz fast circle 77.2 / 55.1 / 47.2 / 42.9 mm,
+    crossing arms 37.5 / 30.2 / 28.0 / 26.9 mm (with 10 mm noise 0.7 was no worse than 0 on any
+    of them). In the tracker, see :class:`jaxmocap.tracker.TrackerConfig` docs of the 15 Hz
+    results."""
+    max_turn: Float[Array, ""]
+    """Largest turn (rad) of the smoothed velocity over one frame that counts as a turn; beyond
+    it (a reversal, where the direction is noise) the prediction goes straight (the gain fades
+    out from 2/3 of it)."""
     coast_decay: Float[Array, ""]
     """Velocity factor per frame while a hand is ambiguous (crossing hands, a hand over the
     face)."""
@@ -279,6 +299,8 @@ class BlobParams(eqx.Module):
         max_surround: float = 0.3,
         velocity_smoothing: float = 0.5,
         velocity_decay: float = 0.7,
+        turn_gain: float = 0.7,
+        max_turn: float = 1.5,
         coast_decay: float = 0.8,
         overlap: float = 0.8,
         neck: float = 1.5,
@@ -330,7 +352,7 @@ class BlobParams(eqx.Module):
             "reach": reach, "arm_reach": arm_reach, "size_tolerance": size_tolerance, "init_spread": init_spread,
             "side_penalty": side_penalty, "neck": neck, "head_gate": head_gate,
             "max_disparity_change": max_disparity_change, "max_match_std": max_match_std,
-            "min_match_texture": min_match_texture,
+            "min_match_texture": min_match_texture, "max_turn": max_turn,
         }  # fmt: skip
         for name, value in positive.items():
             if not isinstance(value, jax.core.Tracer):
@@ -366,7 +388,7 @@ class BlobParams(eqx.Module):
             ("velocity_smoothing", velocity_smoothing),
             ("velocity_decay", velocity_decay), ("measured_threshold", measured_threshold),
             ("coast_decay", coast_decay), ("overlap", overlap), ("max_surround", max_surround),
-            ("entry_threshold", entry_threshold),
+            ("entry_threshold", entry_threshold), ("turn_gain", turn_gain),
         )  # fmt: skip
         for name, value in fractions:
             if not isinstance(value, jax.core.Tracer):
@@ -395,6 +417,8 @@ class BlobParams(eqx.Module):
         self.max_surround = _scalar(max_surround, dtype)
         self.velocity_smoothing = _scalar(velocity_smoothing, dtype)
         self.velocity_decay = _scalar(velocity_decay, dtype)
+        self.turn_gain = _scalar(turn_gain, dtype)
+        self.max_turn = _scalar(max_turn, dtype)
         self.coast_decay = _scalar(coast_decay, dtype)
         self.overlap = _scalar(overlap, dtype)
         self.neck = _scalar(neck, dtype)
@@ -460,6 +484,9 @@ class BlobState(NamedTuple):
     head_reported: Float[Array, "3"]
     """The head position last reported as measured: what :class:`BlobInfo` reports while the
     head is not measured (a hand covers the face, or the head is lost)."""
+    turn: Float[Array, "3 3"] | None = None
+    """Per blob, the rotation vector (rad) by which the prediction turns the velocity each frame
+    (``BlobParams.turn_gain``); None in a state built by hand: no turn."""
 
 
 class BlobInfo(NamedTuple):
@@ -1017,7 +1044,8 @@ def init(params: BlobParams, obs: ImageFeatures, *, key: PRNGKeyArray) -> BlobSt
     lost = jnp.where(found, 0, params.reacquire_after).astype(jnp.int32)
     none = jnp.zeros((NUM_BLOBS,), bool)
     return BlobState(particles=parts, position=pos, velocity=jnp.zeros_like(pos), lost=lost,
-                     measured=none, ambiguous=none, head_reported=pos[HEAD])  # fmt: skip
+                     measured=none, ambiguous=none, head_reported=pos[HEAD],
+                     turn=jnp.zeros_like(pos))  # fmt: skip
 
 
 def _quantized_ray(cam: Camera, points: Float[Array, "B 3"]) -> Float[Array, "B 3"]:
@@ -1027,6 +1055,50 @@ def _quantized_ray(cam: Camera, points: Float[Array, "B 3"]) -> Float[Array, "B 
     d = points - camera_center(cam)
     d = d / jnp.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2] + 1e-12)[:, None]
     return jnp.round(d * 1024.0) / 1024.0
+
+
+def _rotate(turn: Float[Array, "B 3"], v: Float[Array, "B 3"]) -> Float[Array, "B 3"]:
+    """Each ``v`` turned by its rotation vector (Rodrigues; exact and smooth at no turn)."""
+    t2 = turn[:, 0] * turn[:, 0] + turn[:, 1] * turn[:, 1] + turn[:, 2] * turn[:, 2]
+    small = t2 < 1e-8
+    t = jnp.sqrt(jnp.where(small, 1.0, t2))
+    a = jnp.where(small, 1.0 - t2 / 6.0, jnp.sin(t) / t)
+    b = jnp.where(small, 0.5 - t2 / 24.0, (1.0 - jnp.cos(t)) / jnp.where(small, 1.0, t2))
+    # products written out, no reductions: batched and single programs must sum them alike
+    kv = jnp.cross(turn, v)
+    kkv = jnp.cross(turn, kv)
+    return v + a[:, None] * kv + b[:, None] * kkv
+
+
+def _turn_between(params: BlobParams, v_old: Float[Array, "B 3"], v_new: Float[Array, "B 3"]) -> Float[Array, "B 3"]:
+    """The rotation vector taking the direction of ``v_old`` to that of ``v_new``, times
+    ``turn_gain`` (fading to 0 from 2/3 of ``max_turn`` to ``max_turn``: beyond, a reversal);
+    0 where either velocity is 0."""
+    c = jnp.cross(v_old, v_new)
+    s2 = c[:, 0] * c[:, 0] + c[:, 1] * c[:, 1] + c[:, 2] * c[:, 2]
+    turned = s2 > 0
+    s = jnp.sqrt(jnp.where(turned, s2, 1.0))
+    d = v_old[:, 0] * v_new[:, 0] + v_old[:, 1] * v_new[:, 1] + v_old[:, 2] * v_new[:, 2]
+    # no turn (parallel or zero velocities): a placeholder angle, so that gradients stay finite
+    angle = jnp.arctan2(s, jnp.where(turned, d, 1.0))
+    # the gain fades out over the last third below max_turn: a turn that jumped to 0 there
+    # would make the prediction jump with last-bit differences of the velocity
+    fade = jnp.clip(3.0 * (params.max_turn - angle) / params.max_turn, 0.0, 1.0)
+    axis = c / s[:, None]
+    return jnp.where(turned[:, None], (params.turn_gain * fade * angle)[:, None] * axis, 0.0)
+
+
+def _predicted_step(params: BlobParams, state: BlobState) -> Float[Array, "B 3"]:
+    """The next step (m) of each blob: its smoothed velocity ``v`` carried on along its turn
+    ``R`` (``BlobParams.turn_gain``), ``(R v - a v) / (1 - a) dt``: the step after a steady turn
+    by ``R`` whose exponential average (``a``: ``velocity_smoothing``) is ``v``; ``v dt``
+    without a turn."""
+    if state.turn is None:
+        return state.velocity * params.dt
+    a = params.velocity_smoothing
+    turned = _rotate(state.turn, state.velocity)
+    lead = jnp.where(a < 1.0, (turned - a * state.velocity) / jnp.where(a < 1.0, 1.0 - a, 1.0), turned)
+    return lead * params.dt
 
 
 def _predict(params: BlobParams, state: BlobState, key: PRNGKeyArray) -> tuple[Array, Array]:
@@ -1043,7 +1115,7 @@ def _predict(params: BlobParams, state: BlobState, key: PRNGKeyArray) -> tuple[A
     growth = jnp.minimum(1.0 + params.lost_growth * state.lost, params.max_growth)
     # the step in 0.1 mm steps: the velocity may differ in its last bit between a batched and a
     # single program, and the noise must not carry that into the cloud
-    step = state.velocity * params.dt  # (B, 3)
+    step = _predicted_step(params, state)  # (B, 3)
     step_len = jnp.round(kin.safe_norm(step) * 1e4) * 1e-4
     step_len = jnp.where(state.ambiguous, 0.0, step_len)
     speed_sigma = params.speed_diffusion * step_len
@@ -1187,11 +1259,14 @@ def step(
         params.velocity_smoothing * state.velocity + (1 - params.velocity_smoothing) * displacement
     )
     decay = jnp.where(ambiguous, params.coast_decay, params.velocity_decay)[:, None]
-    velocity = jnp.where(
-        (measured & state.measured)[:, None],
-        v_meas,
-        jnp.where(measured[:, None], state.velocity, state.velocity * decay),
-    )
+    updated = (measured & state.measured)[:, None]
+    velocity = jnp.where(updated, v_meas, jnp.where(measured[:, None], state.velocity, state.velocity * decay))
+    # a blob not measured (lost, hidden, coasting through an overlap) goes straight on: turning
+    # on, a hand coasting past the face was placed worse (rendered crossing arms, 10 runs at
+    # 30 Hz: elbow 30.9 vs 29.2 mm)
+    # the head: its velocity is mostly noise, and a turned one broke its gate (head_gate)
+    hand = (blob_ids != HEAD)[:, None]
+    turn = jnp.where(updated & hand, _turn_between(params, state.velocity, v_meas), 0.0)
     lost = jnp.where(measured, 0, state.lost + 1).astype(jnp.int32)
 
     # 6. re-initialisation of blobs lost for long enough
@@ -1218,6 +1293,7 @@ def step(
     new_parts = jnp.where(seeded[:, None, None], seeds, new_parts)
     position = jnp.where(seeded[:, None], seed_pos, position)
     velocity = jnp.where(seeded[:, None], 0.0, velocity)
+    turn = jnp.where(seeded[:, None], 0.0, turn)
     # a freshly seeded blob is searched from its seed, reported as measured from the next frame
     lost = jnp.where(seeded, params.reacquire_after - 1, lost).astype(jnp.int32)
 
@@ -1236,7 +1312,7 @@ def step(
     )
     new_state = BlobState(particles=new_parts, position=position, velocity=velocity, lost=lost,
                           measured=measured, ambiguous=ambiguous & ~seeded,
-                          head_reported=head_reported)  # fmt: skip
+                          head_reported=head_reported, turn=turn)  # fmt: skip
     info = BlobInfo(position=out_position, confidence=jnp.where(frame_ok, confidence, 0.0),
                     measured=reported & ~seeded, pixels=pix,
                     ray_only=ambiguous & active & frame_ok & ~seeded)  # fmt: skip

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import kinematics as kin
 from jaxmocap import blobs as jb, cameras as jc, images as ji
 
 
@@ -263,8 +264,9 @@ def test_prediction_noise_along_the_viewing_ray_is_its_configured_share():
 
 def test_a_hand_speeding_up_on_a_curve_stays_measured():
     # the right hand runs twice round a 0.2 m circle, speeding up to 0.22 m a frame: a
-    # constant-velocity prediction misses a curving hand by a share of its step, which the
-    # search must cover (BlobParams.speed_diffusion)
+    # constant-velocity prediction misses a curving hand by a share of its step. The turning
+    # prediction (BlobParams.turn_gain) follows the curve, and the step-proportional search
+    # (BlobParams.speed_diffusion) covers what it misses; with neither the hand is lost
     def pose(s):
         p = POSE.copy()
         a = 2.0 * np.pi * 2.0 * s * s
@@ -276,16 +278,60 @@ def test_a_hand_speeding_up_on_a_curve_stays_measured():
     step = np.linalg.norm(np.diff(np.array(truth)[:, 2], axis=0), axis=-1)
     assert step.max() > 0.2
     feats = features(seq)
-    for speed, all_measured in ((PARAMS.speed_diffusion, True), (0.0, False)):
-        params = jb.BlobParams(RIG, speed_diffusion=float(speed))
-        _, info = _track_from(params, feats, _init(params, first(feats), jax.random.key(1000)), jax.random.key(0))
-        meas = np.asarray(info.measured)[:, 2]
-        if all_measured:
-            assert np.all(meas), meas
-            err = errors_mm(info, truth)[:, 2]
-            assert err.mean() < 8.0 and err.max() < 25.0, err
-        else:  # without the step-proportional search the hand is lost once it is fast
-            assert meas[:12].all() and (~meas[12:]).sum() >= 4, meas
+    cases = (({}, True), ({"speed_diffusion": 0.0}, True), ({"speed_diffusion": 0.0, "turn_gain": 0.0}, False))
+    for change, all_measured in cases:
+        params = jb.BlobParams(RIG, **change)
+        for key in range(3):
+            state = _init(params, first(feats), jax.random.key(1000 + key))
+            final, info = _track_from(params, feats, state, jax.random.key(key))
+            meas = np.asarray(info.measured)[:, 2]
+            if not change:  # the circling hand's prediction turns, the head's never does
+                assert np.linalg.norm(final.turn[2]) > 0.1 and np.all(np.asarray(final.turn[0]) == 0), final.turn
+            if all_measured:
+                assert np.all(meas), (change, key, meas)
+                err = errors_mm(info, truth)[:, 2]
+                assert err.mean() < 8.0 and err.max() < 25.0, (change, key, err)
+            else:  # constant velocity, no widening: the hand is lost once it is fast
+                assert meas[:12].all() and (~meas[12:]).sum() >= 4, (change, key, meas)
+
+
+def test_the_prediction_carries_a_steady_turn_on():
+    # closed form (BlobParams.turn_gain): a velocity turning by the same rotation every frame,
+    # averaged exponentially as step() does, is predicted exactly one step ahead with the full
+    # turn; with no turn it is v dt; a reversal, beyond max_turn, is not a turn
+    from jaxmocap.blobs._filter import _predicted_step, _turn_between
+
+    dt, a, omega = 1.0 / 15.0, float(PARAMS.velocity_smoothing), 0.8
+    axis = np.array([0.3, -0.5, 0.81])
+    axis /= np.linalg.norm(axis)
+    R = np.asarray(kin.axis_angle_to_matrix(jnp.asarray(omega * axis)), np.float64)
+    u = np.array([1.2, 0.4, 0.0])
+    u -= axis * (axis @ u)  # a velocity in the plane of the turn
+    v = np.zeros(3)
+    for _ in range(60):  # long enough for the average's start to fade (a^60)
+        v_old, v = v, a * v + (1.0 - a) * u
+        u = R @ u
+    params = jb.BlobParams(RIG, turn_gain=1.0, fps=15.0)
+    turn = _turn_between(params, jnp.asarray(np.stack([v_old] * 3)), jnp.asarray(np.stack([v] * 3)))
+    np.testing.assert_allclose(turn[0], omega * axis, atol=1e-9)
+    zeros, no = jnp.zeros((3, 3)), jnp.zeros((3,), bool)
+    state = jb.BlobState(particles=zeros[:, None], position=zeros, velocity=jnp.asarray(np.stack([v] * 3)),
+                         lost=jnp.zeros((3,), jnp.int32), measured=~no, ambiguous=no, head_reported=zeros[0],
+                         turn=turn)  # fmt: skip
+    np.testing.assert_allclose(_predicted_step(params, state)[0], u * dt, atol=1e-9)
+    straight = state._replace(turn=jnp.zeros_like(turn))
+    np.testing.assert_allclose(_predicted_step(params, straight), straight.velocity * dt, atol=1e-12)
+    reversal = _turn_between(params, jnp.asarray([[1.0, 0.0, 0.0]] * 3), jnp.asarray([[-1.0, 0.01, 0.0]] * 3))
+    np.testing.assert_array_equal(reversal, 0.0)
+    half = jb.BlobParams(RIG, turn_gain=0.5)
+    x = jnp.asarray([[1.0, 0.0, 0.0]] * 3)
+    for angle, fade in ((np.pi / 6.0, 1.0), (1.25, 0.5)):  # fading out from 2/3 of max_turn = 1.5
+        turn = _turn_between(half, x, jnp.asarray([[np.cos(angle), np.sin(angle), 0.0]] * 3))
+        np.testing.assert_allclose(turn[0], [0.0, 0.0, 0.5 * fade * angle], atol=1e-12)
+    # finite gradients where the velocity keeps its direction or is 0
+    g = jax.grad(lambda w: jnp.sum(_turn_between(params, w, 2.0 * w)))(jnp.asarray([[1.0, 2.0, 0.5]] * 3))
+    g0 = jax.grad(lambda w: jnp.sum(_turn_between(params, w, w)))(jnp.zeros((3, 3)))
+    assert np.all(np.isfinite(g)) and np.all(np.isfinite(g0))
 
 
 def test_hidden_hand_is_flagged_within_two_frames():
