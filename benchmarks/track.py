@@ -8,7 +8,9 @@ recording's mean elbow error between those runs, averaged over recordings). Abla
 A off at a time (product fusion, constant noise, static shoulder, no IK sampling), and this
 project's shoulder-height search (``no_shoulder_search``) and its motion prediction while a hand is not
 measured (``no_coasting``: ``TrackerConfig.coast_velocity`` 0) and its still-arm prior (``no_still_prior``,
-also for the static pose: ``static_std_rad_no_still_prior``); ``paper_exact`` runs
+also for the static pose: ``static_std_rad_no_still_prior``), its elbow transition prior
+(``no_elbow_prior``: ``TrackerConfig.elbow_prior`` 0) and the blob tracker's turning prediction of
+a hand (``straight_prediction``: ``BlobParams.turn_gain`` 0); ``paper_exact`` runs
 ``TrackerConfig.paper()``, the algorithm as printed where the defaults depart from it.
 
 Timing: block_until_ready on every call, compile time reported apart from run time.
@@ -59,6 +61,8 @@ ABLATIONS = {
     "no_shoulder_search": {"shoulder_search": 0},  # the IK samples take the previous offset
     "no_coasting": {"coast_velocity": 0.0},  # no motion prediction while a hand is not measured
     "no_still_prior": {"still_prior": 0.0},  # no transition prior holding a still arm
+    "no_elbow_prior": {"elbow_prior": 0.0},  # no transition prior on the elbow's jumps
+    "straight_prediction": {"blobs": {"turn_gain": 0.0}},  # the blob tracker's constant-velocity prediction
     "paper_exact": "paper",  # TrackerConfig.paper(): the algorithm as printed
 }
 
@@ -200,8 +204,10 @@ def main(argv=None):
             rec, lefts, rights, colours = _render(tmp, motion, frames, seed)
             gt = rec.ground_truth.joints_left_cam
             for name, change in ABLATIONS.items():
-                config = TrackerConfig.paper() if change == "paper" else TrackerConfig(**change)
-                model = CaptureModel.create(rec.rig, **colours, config=config)
+                change = {} if change == "paper" else dict(change)
+                blob_change = change.pop("blobs", {})
+                config = TrackerConfig.paper() if ABLATIONS[name] == "paper" else TrackerConfig(**change)
+                model = CaptureModel.create(rec.rig, **colours, config=config, **blob_change)
                 runs = []
                 for stream in range(streams):
                     key = _stream_key(seed, stream)

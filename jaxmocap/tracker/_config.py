@@ -156,6 +156,23 @@ class TrackerConfig(eqx.Module):
     coast_max_step: float = eqx.field(static=True, default=0.3)
     """Largest change (rad) of an angle per frame that ``coast_velocity`` carries on (an axis-angle
     estimate switching to its 2 pi complement would otherwise read as a huge velocity)."""
+    elbow_prior: float = eqx.field(static=True, default=0.15)
+    """> 0: in the first run of each frame every particle's log weight gains the log of a
+    transition prior on its elbow, a normal of this standard deviation (m) about the previous
+    estimate's elbow mixed with the uniform share ``elbow_prior_floor``
+    (:func:`jaxmocap.tracker._filter.elbow_jump_log_prior`). Algorithm 2's samples spread over
+    the whole elbow circle, and where the likelihood is flat (a hand in front of the face, its
+    edges lost in the face's) those of another mode, the elbow raised beside the head 400 mm
+    away, survive in equal weight; they took over 87 % of the cloud (crossing arms, seed 0), and
+    when the hand then turned ray-only, with no IK samples to bring the true mode back, the
+    estimate jumped to them and stayed 190-400 mm off for the rest of the sequence. 0: off (the
+    paper)."""
+    elbow_prior_floor: float = eqx.field(static=True, default=0.05)
+    """The uniform share of the elbow prior: the largest penalty is log(1 / floor) (3.0 for 0.05,
+    an edge error worse by 0.3 at s_g = 10), so a jump the edges clearly prefer still happens."""
+    elbow_prior_after: int = eqx.field(static=True, default=3)
+    """Frames after a fresh start before the elbow prior applies (the automatic start moves the
+    elbow far in its first frames)."""
     noise_floor: float = eqx.field(static=True, default=0.05)
     """Adaptive noise never goes below this fraction of the full noise."""
     constant_noise_scale: float = eqx.field(static=True, default=0.5)
@@ -272,6 +289,11 @@ class TrackerConfig(eqx.Module):
         if not (self.coast_velocity >= 0 and self.coast_max_step > 0):
             raise ValueError(f"TrackerConfig needs coast_velocity >= 0 and coast_max_step > 0, got "
                              f"{self.coast_velocity}, {self.coast_max_step}")
+        if self.elbow_prior < 0 or (self.elbow_prior > 0 and not (0 < self.elbow_prior_floor < 1
+                                                                   and self.elbow_prior_after >= 0)):
+            raise ValueError("TrackerConfig: elbow_prior must be >= 0, and with it 0 < elbow_prior_floor < 1 and "
+                             f"elbow_prior_after >= 0; got {self.elbow_prior}, {self.elbow_prior_floor}, "
+                             f"{self.elbow_prior_after}")
         if self.fusion_softness < 0:
             raise ValueError(f"TrackerConfig.fusion_softness must be >= 0, got {self.fusion_softness}")
 
@@ -281,11 +303,11 @@ class TrackerConfig(eqx.Module):
         depart from it: the 0.95 reach clamp, the alpha range bounding the IK samples only, the
         weighted mean of all particles as the estimate, no use of a hand known only by its
         viewing ray, no shoulder-height search, noise proportional to the edge error alone, no
-        motion prediction while a hand is not measured and no still-arm prior. ``changes``
+        motion prediction while a hand is not measured, no still-arm prior and no elbow prior. ``changes``
         override fields as in the constructor."""
         paper = {"reach_fraction": kin.REACH_FRACTION, "alpha_prior": False, "estimate": "mean",
                  "ambiguous_hand": "ignore", "shoulder_search": 0, "still_noise": 0.0,
-                 "coast_velocity": 0.0, "still_prior": 0.0}  # fmt: skip
+                 "coast_velocity": 0.0, "still_prior": 0.0, "elbow_prior": 0.0}  # fmt: skip
         return cls(**{**paper, **changes})
 
     @property

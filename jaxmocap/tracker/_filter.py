@@ -247,8 +247,16 @@ def _ik_particles(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation
     return jnp.concatenate([theta, jnp.broadcast_to(offset, (n, 3))], axis=-1)
 
 
-def _outside_alpha_range(config: TrackerConfig, dims, p: ArmParams, obs: ArmObservation,
-                         particles: Float[Array, "P 7"]) -> Bool[Array, " P"]:  # fmt: skip
+def _particle_points(dims, p: ArmParams, obs: ArmObservation, particles: Float[Array, "P 7"]):
+    """Shoulder, elbow and hand of every particle, for the first run's priors.
+
+    The barrier keeps XLA from merging this forward kinematics with the likelihood's: merged,
+    it was fused differently in sharded and one-device programs (1 ulp apart from frame 1)."""
+    return jax.vmap(lambda q: arm_points(dims, p, obs, q))(jax.lax.optimization_barrier(particles))
+
+
+def _outside_alpha_range(config: TrackerConfig, p: ArmParams, obs: ArmObservation, shoulder: Float[Array, "P 3"],
+                         elbow: Float[Array, "P 3"], hand: Float[Array, "P 3"]) -> Bool[Array, " P"]:  # fmt: skip
     """Whether each particle's elbow lies outside the arm's alpha range (the human-like arc of
     Section VII) by more than ``alpha_margin``.
 
@@ -258,17 +266,22 @@ def _outside_alpha_range(config: TrackerConfig, dims, p: ArmParams, obs: ArmObse
     left elbow settled at alpha = +1.3 against -2.2, 60-90 mm off, for the rest of the sequence).
     """
     lo, hi = p.alpha_range[0], p.alpha_range[1]
-
-    def alpha(q):
-        shoulder, elbow, hand = arm_points(dims, p, obs, q)
-        return kin.arm_alpha_from_elbow(obs.base_rotation, shoulder, elbow, hand, check=False)
-
-    # the barrier keeps XLA from merging this forward kinematics with the likelihood's: merged,
-    # it was fused differently in sharded and one-device programs (1 ulp apart from frame 1)
-    al = jax.vmap(alpha)(jax.lax.optimization_barrier(particles))
+    al = jax.vmap(lambda s, e, h: kin.arm_alpha_from_elbow(obs.base_rotation, s, e, h, check=False))(
+        shoulder, elbow, hand)
     centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
     off_centre = jnp.abs(jnp.mod(al - centre + jnp.pi, 2.0 * jnp.pi) - jnp.pi)
     return off_centre > half + config.alpha_margin
+
+
+def elbow_jump_log_prior(config: TrackerConfig, elbow: Float[Array, "P 3"],
+                         elbow_prev: Float[Array, "3"]) -> Float[Array, " P"]:  # fmt: skip
+    """The log of the elbow's transition prior (``TrackerConfig.elbow_prior``): a normal of
+    standard deviation ``elbow_prior`` about the previous estimate's elbow, mixed with the
+    uniform share ``elbow_prior_floor`` (a jump the likelihood clearly prefers still wins), 0
+    at the previous elbow."""
+    d2 = jnp.sum((elbow - elbow_prev) ** 2, axis=-1) / config.elbow_prior**2
+    eps = config.elbow_prior_floor
+    return jnp.log((1.0 - eps) * jnp.exp(-0.5 * d2) + eps)
 
 
 def _shoulder_heights(config: TrackerConfig, p: ArmParams) -> Float[Array, " K"]:
@@ -432,11 +445,15 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
             # every particle, not only the IK samples, is held near the profile's height
             dy = (parts[:, 5] - ik_offset[1]) / config.shoulder_search_sigma
             log_w = log_w - 0.5 * jnp.where(obs.hand_measured, dy * dy, 0.0)
-        if with_ik and config.alpha_prior:
+        if with_ik and (config.alpha_prior or config.elbow_prior > 0):
             # in the first run only: the three annealing runs after it diffuse too little to
-            # reach the mirror arc, and the prior's own kinematics must not fuse with the
-            # likelihood's (see _outside_alpha_range), which makes it cost ~1 us a particle
-            log_w = log_w - config.alpha_penalty * _outside_alpha_range(config, dims, p, obs, parts)
+            # reach the mirror arc or another mode, and the priors' own kinematics must not
+            # fuse with the likelihood's (see _particle_points), which costs ~1 us a particle
+            points = _particle_points(dims, p, obs, parts)
+            if config.alpha_prior:
+                log_w = log_w - config.alpha_penalty * _outside_alpha_range(config, p, obs, *points)
+            if config.elbow_prior > 0:
+                log_w = log_w + jnp.where(elbow_prior_on, elbow_jump_log_prior(config, points[1], elbow_prev), 0.0)
         if config.still_prior > 0:
             # in every run: the IK samples of the first are spread over the whole elbow circle,
             # and the later runs' weights would otherwise let the cloud drift again
@@ -452,6 +469,12 @@ def arm_step(config: TrackerConfig, dims, rig: StereoRig, p: ArmParams, state: A
     else:
         level = _noise_scale(config, state.e_g_prev, 0) / config.anneal[0]
     still_w = still_arm_weight(config, dims, rig, p, state, obs) if config.still_prior > 0 else 0.0
+    if config.elbow_prior > 0:
+        elbow_prev = arm_points(dims, p, obs, state.estimate)[1]
+        # a tracked arm only: after a fresh start the estimate is not yet the arm (zeros at init)
+        elbow_prior_on = state.e_g_prev < 1.0
+        if state.frames_tracked is not None:
+            elbow_prior_on = elbow_prior_on & (state.frames_tracked >= config.elbow_prior_after)
     anneal = jnp.asarray(config.anneal[: config.num_runs], dtype)
     # run 1 mixes in the IK samples; runs 2.. are identical in structure, so they go through a
     # scan (one copy of the likelihood in the compiled program instead of num_runs)

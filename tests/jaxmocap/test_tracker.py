@@ -499,7 +499,10 @@ def test_ik_samples_of_a_stretched_arm_reach_the_hand():
 def test_alpha_prior_marks_elbows_off_the_human_arc():
     """Configurations built by Algorithm 2 at a known alpha: inside the arm's range (or within
     the margin) they pass, beyond it they are marked; the filter's weights drop by the penalty."""
-    from jaxmocap.tracker._filter import _outside_alpha_range
+    from jaxmocap.tracker._filter import _outside_alpha_range, _particle_points
+
+    def outside_range(cfg, parts):
+        return _outside_alpha_range(cfg, p, obs, *_particle_points(dims, p, obs, parts))
 
     rig, dims, pose, grads, pts, p = _left_arm_setup(CFG)
     obs = _arm_obs(grads, pts, 0)
@@ -513,18 +516,59 @@ def test_alpha_prior_marks_elbows_off_the_human_arc():
         jnp.asarray(alphas)
     )
     parts = jnp.concatenate([theta, jnp.broadcast_to(offset, (len(alphas), 3))], -1)
-    np.testing.assert_array_equal(np.asarray(_outside_alpha_range(CFG, dims, p, obs, parts)), expect)
+    np.testing.assert_array_equal(np.asarray(outside_range(CFG, parts)), expect)
     # off: the paper's filter holds only its IK samples to the range
     st = ArmState(parts, jnp.zeros(len(alphas)), parts[1], jnp.asarray(1e-4), jnp.asarray(0.2))
     for prior in (True, False):
         cfg = TrackerConfig(num_particles=len(alphas), num_runs=1, alpha_prior=prior, ik_sampling=False,
-                            angle_noise=0.0, offset_noise=0.0)  # fmt: skip
+                            angle_noise=0.0, offset_noise=0.0, elbow_prior=0.0)  # fmt: skip
         new, _ = arm_step(cfg, dims, rig, p, st, obs, key=jr.key(0))
         e_g, e_d = jax.vmap(lambda q: particle_errors(cfg, dims, rig, p, obs, q))(new.particles)
         plain = fuse_prioritized(e_g, e_d, st.e_d_prev, cfg, jnp.asarray(True))[0]
-        outside = np.asarray(_outside_alpha_range(cfg, dims, p, obs, new.particles))
+        outside = np.asarray(outside_range(cfg, new.particles))
         np.testing.assert_allclose(np.asarray(new.log_weights), np.asarray(plain) - prior * cfg.alpha_penalty * outside,
                                    rtol=1e-6, atol=1e-5)  # fmt: skip
+
+
+def test_elbow_prior_weighs_a_jump_of_the_elbow_by_its_transition_prior():
+    """Closed form of the robust normal (0 at the previous elbow, log(floor) far away), and in
+    the filter: two modes with the hand in the same place, an elbow 0.27 m from the previous
+    estimate's loses exactly that log prior; not after a fresh start, nor before
+    ``elbow_prior_after`` frames."""
+    from jaxmocap.tracker._filter import _particle_points, elbow_jump_log_prior
+
+    cfg = TrackerConfig(num_particles=8, num_runs=1, ik_sampling=False, alpha_prior=False, angle_noise=0.0,
+                        offset_noise=0.0, still_prior=0.0)  # fmt: skip
+    sigma, eps = cfg.elbow_prior, cfg.elbow_prior_floor
+    prev = jnp.array([0.1, 0.2, 2.0])
+    d = jnp.array([0.0, sigma, 2 * sigma, 10.0])
+    got = elbow_jump_log_prior(cfg, prev + d[:, None] * jnp.array([0.0, 0.6, 0.8]), prev)
+    np.testing.assert_allclose(got, np.log((1 - eps) * np.exp(-0.5 * np.asarray(d) ** 2 / sigma**2) + eps), rtol=1e-12)
+    np.testing.assert_allclose(got[0], 0.0, atol=1e-15)
+    np.testing.assert_allclose(got[-1], np.log(eps), rtol=1e-9)
+
+    rig, dims, pose, grads, pts, p = _left_arm_setup(cfg)
+    obs = _arm_obs(grads, pts, 0)
+    offset = pose.left_shoulder_offset
+    shoulder = pts[0] + p.default_shoulder + offset
+    alphas = jnp.array([0.8, 0.8, 0.8, 0.8, 2.6, 2.6, 2.6, 2.6])  # two elbows on the same hand
+    theta = jax.vmap(lambda a: kin.arm_inverse_kinematics(jnp.eye(3), shoulder, pts[3], dims.a, dims.b, a))(alphas)
+    parts = jnp.concatenate([theta, jnp.broadcast_to(offset, (8, 3))], -1)
+    elbows = _particle_points(dims, p, obs, parts)[1]
+    assert float(jnp.linalg.norm(elbows[4] - elbows[0])) > 0.25
+    for e_g_prev, tracked, on in ((0.2, 10, True), (1.0, 10, False), (0.2, cfg.elbow_prior_after - 1, False)):
+        st = ArmState(parts, jnp.zeros(8), parts[0], jnp.asarray(1e-4), jnp.asarray(e_g_prev),
+                      frames_tracked=jnp.asarray(tracked, jnp.int32))  # fmt: skip
+        new, _ = arm_step(cfg, dims, rig, p, st, obs, key=jr.key(0))
+        e_g, e_d = jax.vmap(lambda q: particle_errors(cfg, dims, rig, p, obs, q))(new.particles)
+        plain = fuse_prioritized(e_g, e_d, st.e_d_prev, cfg, jnp.asarray(True))[0]
+        new_elbows = _particle_points(dims, p, obs, new.particles)[1]
+        prior = elbow_jump_log_prior(cfg, new_elbows, elbows[0]) if on else 0.0
+        np.testing.assert_allclose(np.asarray(new.log_weights), np.asarray(plain + prior), rtol=1e-6, atol=1e-6)
+        if on:  # the mode at the previous elbow keeps its weight, the far one (1.8 sigma) loses 1.7
+            far = np.asarray(jnp.linalg.norm(new_elbows - elbows[0], axis=-1)) > 0.25
+            assert far.sum() == 4 and np.all(np.asarray(prior)[far] < -1.5), prior
+            np.testing.assert_allclose(np.asarray(prior)[~far], 0.0, atol=1e-6)
 
 
 def _raised_left_arm_pose(shoulder_y, left_arm=(0.0, 0.0, -1.4, -0.4)):
