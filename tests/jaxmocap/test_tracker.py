@@ -637,8 +637,9 @@ def test_shoulder_search_places_the_shoulder_the_edges_alone_do_not():
     obs, pts = _ideal_sequence(rig, dims, [
         _raised_left_arm_pose(-0.025, left_arm=(0.0, 0.3 * q, -1.3 + 0.3 * q, -0.6)) for q in phases])  # fmt: skip
     # the search alone: the still-arm prior holds a slowly moving arm's angles, which delays the
-    # offset's move to the searched height (measured: -16 mm instead of -25 mm after 14 frames)
-    cfg = TrackerConfig(num_particles=100, still_prior=0.0)
+    # offset's move to the searched height (measured: -16 mm instead of -25 mm after 14 frames);
+    # the elbow prior, which weighs the same particles, moved the last frame's offset (-6.6 mm)
+    cfg = TrackerConfig(num_particles=100, still_prior=0.0, elbow_prior=0.0)
     state, info = jax.jit(lambda o, k: track_arms(cfg, dims, rig, o, key=k))(obs, jr.key(0))
     offset_y = np.asarray(info.estimate[:, 0, 5])
     assert np.all(np.abs(offset_y[-5:] + 0.025) < 0.01), offset_y
