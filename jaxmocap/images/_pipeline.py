@@ -137,17 +137,17 @@ class ImagePipeline(eqx.Module):
         return cls(learn_colour_model(image, shirt_region), **kwargs)
 
 
-def _features(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> ImageFeatures:
-    # every stage's output is materialised (:mod:`jaxmocap._materialize`): fused into the next
-    # stage's filter taps, the colour tests would be recomputed per tap (5x slower)
+def _colour_code(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> tuple[Array, Array]:
+    """One byte per pixel holding both colour tests (bit 0 skin, bit 1 shirt), and the grey
+    image: one fused loop computes the HSV planes for both (materialised separately, each mask
+    would recompute them)."""
     h, s, v = hsv_planes(image)
     skin = mask_from_planes(h, s, v, pipeline.skin)
     shirt = mask_from_planes(h, s, v, pipeline.shirt)
-    gray = rgb_to_gray(image)
-    # one byte per pixel holds both colour tests, so that one fused loop computes the HSV planes
-    # (materialised separately, each mask would recompute them)
-    code = skin.astype(jnp.uint8) | (shirt.astype(jnp.uint8) << 1)
-    code, gray = materialize((code, gray))
+    return skin.astype(jnp.uint8) | (shirt.astype(jnp.uint8) << 1), rgb_to_gray(image)
+
+
+def _features_from_code(pipeline: ImagePipeline, code: UInt8[Array, "H W"], gray: UInt8[Array, "H W"]) -> ImageFeatures:
     skin, shirt = (code & 1) > 0, (code & 2) > 0
     span = jnp.max(gray).astype(jnp.float32) - jnp.min(gray).astype(jnp.float32)
     valid = span >= pipeline.min_contrast
@@ -164,6 +164,13 @@ def _features(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> ImageFea
     # read ``valid``; such an image has no skin unless it is uniformly skin-coloured).
     gradient = materialize(gradient.astype(jnp.float32))
     return ImageFeatures(skin=skin, shirt=shirt, gradient=gradient, valid=valid, gray=gray)
+
+
+def _features(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> ImageFeatures:
+    # every stage's output is materialised (:mod:`jaxmocap._materialize`): fused into the next
+    # stage's filter taps, the colour tests would be recomputed per tap (5x slower)
+    code, gray = materialize(_colour_code(pipeline, image))
+    return _features_from_code(pipeline, code, gray)
 
 
 def process_image(pipeline: ImagePipeline, image: UInt8[ArrayLike, "H W 3"]) -> ImageFeatures:
@@ -203,5 +210,8 @@ def process_stereo(
             "left and right images must have the same size; got "
             f"{tuple(np.shape(left))} and {tuple(np.shape(right))}"
         )
-    pair = jnp.stack([jnp.asarray(left), jnp.asarray(right)])
-    return jax.vmap(_features, in_axes=(None, 0))(pipeline, pair)
+    # the colour stage per image, its one-byte outputs stacked: stacking the RGB pair instead
+    # copied 1.8 MB a frame before the first fusion
+    codes = [_colour_code(pipeline, jnp.asarray(image)) for image in (left, right)]
+    code, gray = materialize((jnp.stack([codes[0][0], codes[1][0]]), jnp.stack([codes[0][1], codes[1][1]])))
+    return jax.vmap(_features_from_code, in_axes=(None, 0, 0))(pipeline, code, gray)
