@@ -11,7 +11,7 @@ calibrated rig). Per frame, for every blob (vmapped) and particle (vmapped):
    blob's smoothed velocity carried on along its turn (``turn_gain``; ``u_b = v_b`` when the
    velocity keeps its direction), ``g = min(1 + growth * lost_b, g_max)`` widening the search while
    it is lost and ``k`` (``speed_diffusion``) while it moves fast; along the blob's viewing
-   ray the standard deviation is ``sigma_b g + a k |v_b| dt`` (``a``:
+   ray the standard deviation is ``sigma_b g + a k |u_b| dt`` (``a``:
    ``speed_diffusion_along_ray``).
 2. **Likelihood**: in each camera ``c`` the particle projects to ``(u, v)`` with radius
    ``r = f_x R_b / Z``. With summed-area tables (:mod:`._boxes`, O(1) per box) the skin fraction
@@ -179,19 +179,22 @@ class BlobParams(eqx.Module):
     """Velocity factor per frame while a blob is not measured."""
     turn_gain: Float[Array, ""]
     """Share of a hand's smoothed velocity's turn over the last measured frame that its
-    prediction carries on (0: constant velocity; the head, whose velocity is mostly noise,
-    always goes straight: turned, it failed its ``head_gate`` more often). A hand moves on arcs about the elbow and shoulder; on an
-    arc, a constant-velocity prediction from the smoothed velocity misses by the step times the
-    turn plus the smoothing's lag. With the turn ``R`` (its angle times ``turn_gain``) the
-    predicted step is ``(R v - a v) / (1 - a)`` (``a``: ``velocity_smoothing``), the next step of
-    a velocity turning steadily by ``R`` whose exponential average is ``v``; a blob that was not
-    measured in the last frame goes straight on. Measured offline on the rendered quick
-    set's true hand paths (wave, fast circle, crossing arms, seeds 0-4) with 5 mm noise, mean
-    prediction error gain 0 / 0.5 / 0.7 / 1.0 at 30 Hz wave 15.1 / 14.2 / 14.1 / 14.3 mm, fast
-    circle 32.5 / 24.2 / 21.5 / 20.0 mm; at 15 Hz fast circle 77.2 / 55.1 / 47.2 / 42.9 mm,
-    crossing arms 37.5 / 30.2 / 28.0 / 26.9 mm (with 10 mm noise 0.7 was no worse than 0 on any
-    of them). In the tracker, see :class:`jaxmocap.tracker.TrackerConfig` docs of the 15 Hz
-    results."""
+    prediction carries on (0: constant velocity). A hand moves on arcs about the elbow and
+    shoulder; on an arc, a constant-velocity prediction from the smoothed velocity misses by the
+    step times the turn plus the smoothing's lag. With the turn ``R`` (its angle times
+    ``turn_gain``) the predicted step is ``(R v - a v) / (1 - a)`` (``a``:
+    ``velocity_smoothing``), the next step of a velocity turning steadily by ``R`` whose
+    exponential average is ``v``. A blob that was not measured in the last frame goes straight
+    on, and so does the head, whose velocity is mostly noise (turned, it failed ``head_gate``
+    more often: measured in 82 instead of over 90 % of a rendered test sequence's frames).
+    Measured offline on the rendered quick set's true hand paths (wave, fast circle, crossing
+    arms, seeds 0-4) with 5 mm noise, mean prediction error for gains 0 / 0.5 / 0.7 / 1.0: at
+    30 Hz wave 15.1 / 14.2 / 14.1 / 14.3 mm, fast circle 32.5 / 24.2 / 21.5 / 20.0 mm; at 15 Hz
+    fast circle 77.2 / 55.1 / 47.2 / 42.9 mm, crossing arms 37.5 / 30.2 / 28.0 / 26.9 mm (with
+    10 mm noise 0.7 was no worse than 0 on any of them). In the whole chain at 15 Hz (the same
+    motions, seeds 0-9, 2 filter keys) the fast circle's elbow error was 33.5 instead of
+    36.4 mm: its right hand, moving 170-280 mm a frame, had been lost in its last turn and
+    then re-seeded every frame without being confirmed."""
     max_turn: Float[Array, ""]
     """Largest turn (rad) of the smoothed velocity over one frame that counts as a turn; beyond
     it (a reversal, where the direction is noise) the prediction goes straight (the gain fades
@@ -1261,10 +1264,9 @@ def step(
     decay = jnp.where(ambiguous, params.coast_decay, params.velocity_decay)[:, None]
     updated = (measured & state.measured)[:, None]
     velocity = jnp.where(updated, v_meas, jnp.where(measured[:, None], state.velocity, state.velocity * decay))
-    # a blob not measured (lost, hidden, coasting through an overlap) goes straight on: turning
-    # on, a hand coasting past the face was placed worse (rendered crossing arms, 10 runs at
-    # 30 Hz: elbow 30.9 vs 29.2 mm)
-    # the head: its velocity is mostly noise, and a turned one broke its gate (head_gate)
+    # a blob not measured (lost, hidden, coasting through an overlap) goes straight on (turning
+    # on, a hand coasting past the face was placed worse: rendered crossing arms, 10 runs at
+    # 30 Hz, elbow 30.9 vs 29.2 mm), and so does the head (BlobParams.turn_gain)
     hand = (blob_ids != HEAD)[:, None]
     turn = jnp.where(updated & hand, _turn_between(params, state.velocity, v_meas), 0.0)
     lost = jnp.where(measured, 0, state.lost + 1).astype(jnp.int32)

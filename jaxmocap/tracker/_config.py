@@ -165,8 +165,11 @@ class TrackerConfig(eqx.Module):
     edges lost in the face's) those of another mode, the elbow raised beside the head 400 mm
     away, survive in equal weight; they took over 87 % of the cloud (crossing arms, seed 0), and
     when the hand then turned ray-only, with no IK samples to bring the true mode back, the
-    estimate jumped to them and stayed 190-400 mm off for the rest of the sequence. 0: off (the
-    paper)."""
+    estimate jumped to them and stayed 190-400 mm off for the rest of the sequence. Measured
+    on the quick set (wave, fast circle, crossing arms, 40 frames, mild mismatch, 2 keys), with
+    the blob tracker's turning prediction: seeds 0-9 elbow 27.1 mm at 30 Hz and 29.9 mm at
+    15 Hz with it, 30.0 and 32.7 mm without; seeds 0-4 with 0.10 / 0.15 / 0.25 m: 27.1 / 27.0 /
+    26.5 mm at 30 Hz, 30.0 / 29.8 / 29.8 mm at 15 Hz. 0: off (the paper)."""
     elbow_prior_floor: float = eqx.field(static=True, default=0.05)
     """The uniform share of the elbow prior: the largest penalty is log(1 / floor) (3.0 for 0.05,
     an edge error worse by 0.3 at s_g = 10), so a jump the edges clearly prefer still happens."""
