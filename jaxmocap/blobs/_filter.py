@@ -1082,7 +1082,8 @@ def _turn_between(params: BlobParams, v_old: Float[Array, "B 3"], v_new: Float[A
     turned = s2 > 0
     s = jnp.sqrt(jnp.where(turned, s2, 1.0))
     d = v_old[:, 0] * v_new[:, 0] + v_old[:, 1] * v_new[:, 1] + v_old[:, 2] * v_new[:, 2]
-    # no turn (parallel or zero velocities): a placeholder angle, so that gradients stay finite
+    # parallel or zero velocities: arctan2(0, 0) has a NaN gradient, so it gets arctan2(1, 1),
+    # which the `turned` mask below discards
     angle = jnp.arctan2(s, jnp.where(turned, d, 1.0))
     # the gain fades out over the last third below max_turn: a turn that jumped to 0 there
     # would make the prediction jump with last-bit differences of the velocity
