@@ -333,6 +333,29 @@ def test_stereo_vmap_scan_and_sequence_vmap_agree():
     assert seq.skin.shape == (3, 2, 240, 320) and seq.valid.shape == (3, 2)
 
 
+def test_a_scan_over_a_sequence_reads_each_frame_once_into_its_own_buffer():
+    # fused into the colour loop, the slice of the frame out of the sequence made that loop 2.7x
+    # slower: the only loops that read the whole sequence may copy the frame out (or read the
+    # loop's trip-count probe), never compute from it
+    import re
+
+    pipe = ji.ImagePipeline.from_shirt_colour(SHIRT_RGB)
+    lefts = np.stack([cluttered_image(s) for s in range(3)])
+    rights = np.stack([cluttered_image(s + 10) for s in range(3)])
+
+    def body(carry, lr):
+        f = ji.process_stereo(pipe, lr[0], lr[1])
+        return carry + jnp.sum(f.gradient) + jnp.sum(f.skin) + jnp.sum(f.shirt), None
+
+    hlo = jax.jit(lambda a, b: jax.lax.scan(body, 0.0, (a, b))[0]).lower(lefts, rights).compile().as_text()
+    seq = r"u8\[3,240,320,3\]"
+    readers = [m.group(1) for m in re.finditer(r"^%fused_computation\S* \(([^\n]*)\{$", hlo, re.M)
+               if re.search(seq, m.group(1).split("->")[0])]  # fmt: skip
+    assert readers, "no fused loop reads the sequence: the test no longer sees the program"
+    outputs = sorted({r.split("->")[1].strip() for r in readers})
+    assert set(outputs) <= {"u8[240,320,3]", "u8[]", "s32[]", "pred[]"}, outputs
+
+
 def test_colour_models_are_data_not_recompiled():
     """Swapping a colour model (same shapes) reuses the compiled pipeline."""
     f = jax.jit(ji.process_image)
