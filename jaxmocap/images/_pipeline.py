@@ -157,13 +157,17 @@ def _features_from_code(pipeline: ImagePipeline, code: UInt8[Array, "H W"], gray
     skin, shirt = (code & 1) > 0, (code & 2) > 0
     span = jnp.max(gray).astype(jnp.float32) - jnp.min(gray).astype(jnp.float32)
     valid = span >= pipeline.min_contrast
-    figure = dilate(shirt, pipeline.dilation)
+    # the dilated mask and the masked gradient are stored: fused, the dilation's second pass was
+    # recomputed in each of three loops of the blur's first pass (features 6.9 -> 5.7 ms a stereo
+    # pair on one core)
+    figure = materialize(dilate(shirt, pipeline.dilation))
     mag = gradient_magnitude(gray)
     # one reciprocal, then products: a division by a broadcast scalar is rewritten to that in some
     # fusions and not in others, which would make scan, vmap and single calls differ by an ulp
     scale = 1.0 / pipeline.gradient_saturation
     gradient = jnp.where(figure & valid, jnp.minimum(mag * scale, 1.0), 0.0)
     if pipeline.edge_blur > 0:
+        gradient = materialize(gradient)
         gradient = jnp.minimum(gaussian_blur(gradient, pipeline.edge_blur) * pipeline.edge_gain, 1.0)
     # consumers sample the gradient map at particle contours inside loops: stored, not
     # recomputed. The masks are left as computed where the image has no contrast (consumers
