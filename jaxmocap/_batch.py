@@ -14,7 +14,8 @@ places the shards and runs one program per device.
 Sequences of different lengths are padded (with their last frame / MMM frame) to the longest and
 carry a ``lengths`` mask: inside the scan a frame ``t >= length`` leaves that sequence's state
 unchanged and its outputs are NaN (floats) / False (booleans), and ``valid[b, t]`` says which
-outputs are real. The batch is padded to a multiple of the number of batch shards with length-0
+outputs are real. Such a frame is skipped (a ``lax.cond``), not computed, when sequences run one at
+a time (the default); under ``batch_size`` the cond is vmapped into a select and both sides run. The batch is padded to a multiple of the number of batch shards with length-0
 sequences that are dropped again. Images of a size other than the rig's are refused (the error
 names the sequence and camera), never resized or truncated.
 
@@ -221,15 +222,12 @@ def _sequence_keys(key, b: int):
 # ----------------------------------------------------------------------------- tracking
 
 
-def _masked(valid, new, old):
-    return jax.tree.map(lambda a, b: jnp.where(valid, a, b), new, old)
-
-
 def _blank(out):
+    """NaN (floats) / zeros of the shapes and dtypes of ``out`` (arrays or ShapeDtypeStructs)."""
     def one(x):
         if jnp.issubdtype(x.dtype, jnp.floating):
-            return jnp.full_like(x, jnp.nan)
-        return jnp.zeros_like(x)
+            return jnp.full(x.shape, jnp.nan, x.dtype)
+        return jnp.zeros(x.shape, x.dtype)
 
     return jax.tree.map(one, out)
 
@@ -249,12 +247,17 @@ def track_sequence(model: CaptureModel, lefts, rights, length, key):
     """
     state0 = capture_init(model, lefts[0], rights[0], key=jr.fold_in(key, _INIT_FOLD))
     t = jnp.arange(lefts.shape[0])
+    blank = _blank(jax.eval_shape(lambda s: capture_step(model, s, lefts[0], rights[0], key=key)[1], state0))
+
+    def step(state, left, right, i):
+        return capture_step(model, state, left, right, key=jr.fold_in(key, i))
 
     def body(state, xs):
         left, right, i = xs
-        new, out = capture_step(model, state, left, right, key=jr.fold_in(key, i))
-        valid = i < length
-        return _masked(valid, new, state), _masked(valid, out, _blank(out))
+        # a padded frame (and a length-0 sequence that pads the batch to the devices) is skipped,
+        # not computed and masked: one sequence at a time the cond is a real branch (vmapped over
+        # a chunk of ``batch_size`` it becomes a select and both sides run, masked as before)
+        return jax.lax.cond(i < length, step, lambda st, *_: (st, blank), state, left, right, i)
 
     state, frames = jax.lax.scan(body, state0, (lefts, rights, t))
     return state, frames, t < length

@@ -131,6 +131,33 @@ def test_list_of_different_lengths_is_padded_with_a_mask(tracked):
     np.testing.assert_allclose(listed.frames.hands, out.frames.hands, rtol=0, atol=1e-6)
 
 
+def test_padded_frames_are_skipped_not_computed(monkeypatch):
+    # one sequence at a time a padded frame is a branch not taken: the step runs for the 3 + 1
+    # real frames of a [3, 1]-frame batch, not for all 6 of its padded frames
+    import jaxmocap._batch as jb
+
+    model, lefts, rights = _scene()
+    calls = []
+    step = jb.capture_step
+
+    def counted(model, state, left, right, *, key):
+        jax.debug.callback(lambda: calls.append(1))
+        return step(model, state, left, right, key=key)
+
+    monkeypatch.setattr(jb, "capture_step", counted)
+    jb._track_program.cache_clear()
+    try:
+        out = track_many(model, [lefts[:3], lefts[:1]], [rights[:3], rights[:1]], key=jax.random.key(3))
+        jax.block_until_ready(out.frames.hands)
+    finally:
+        jb._track_program.cache_clear()
+    assert len(calls) == 4
+    assert np.asarray(out.valid).tolist() == [[True] * 3, [True, False, False]]
+    hands = np.asarray(out.frames.hands)
+    assert np.all(np.isfinite(hands[0])) and np.all(np.isnan(hands[1, 1:]))
+    assert not np.asarray(out.frames.hands_measured)[1, 1:].any()
+
+
 def test_sharded_over_two_devices_equals_unsharded(tracked):
     info, sh = tracked["info"], tracked["sharded"]
     assert info == {"devices": 2, "shards": 2}
