@@ -15,8 +15,9 @@ Sequences of different lengths are padded (with their last frame / MMM frame) to
 carry a ``lengths`` mask: inside the scan a frame ``t >= length`` leaves that sequence's state
 unchanged and its outputs are NaN (floats) / False (booleans), and ``valid[b, t]`` says which
 outputs are real. Such a frame is skipped (a ``lax.cond``), not computed, when sequences run one at
-a time (the default); under ``batch_size`` the cond is vmapped into a select and both sides run. The batch is padded to a multiple of the number of batch shards with length-0
-sequences that are dropped again. Images of a size other than the rig's are refused (the error
+a time (the default); under ``batch_size`` the cond is vmapped into a select and both sides run.
+The batch is padded to a multiple of the number of batch shards with length-0 sequences that are
+dropped again. Images of a size other than the rig's are refused (the error
 names the sequence and camera), never resized or truncated.
 
 Randomness: sequence ``b`` uses ``jax.random.fold_in(key, b)`` (or ``keys[b]`` when a batch of

@@ -144,8 +144,8 @@ def _colour_code(pipeline: ImagePipeline, image: UInt8[Array, "H W 3"]) -> tuple
 
     The image is first copied into a buffer of its own: inside a ``lax.scan`` over a sequence (or
     any program that slices the frame out of a larger array) XLA:CPU otherwise fuses the slice into
-    this loop, and the loop then ran 2.7x slower (12.5 vs 4.6 ms a 640x480 stereo pair, also
-    pinned to one core), for a copy of 0.9 MB."""
+    this loop, and the loop then ran 2.6x slower (12.0 vs 4.65 ms a 640x480 stereo pair; slower
+    pinned to one core too), for a copy of 0.9 MB."""
     image = materialize(image)
     h, s, v = hsv_planes(image)
     skin = mask_from_planes(h, s, v, pipeline.skin)

@@ -334,7 +334,7 @@ def test_stereo_vmap_scan_and_sequence_vmap_agree():
 
 
 def test_a_scan_over_a_sequence_reads_each_frame_once_into_its_own_buffer():
-    # fused into the colour loop, the slice of the frame out of the sequence made that loop 2.7x
+    # fused into the colour loop, the slice of the frame out of the sequence made that loop 2.6x
     # slower: the only loops that read the whole sequence may copy the frame out (or read the
     # loop's trip-count probe), never compute from it
     import re
